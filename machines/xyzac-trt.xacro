@@ -1,0 +1,153 @@
+<?xml version="1.0"?>
+<!--
+  Vertical five-axis machining centre with a tilting rotary table (trunnion): an A trunnion on the
+  X/Y table carries a C rotary table. The most common five-axis VMC layout (LinuxCNC "xyzac-trt").
+  Topology WCAXYFZSt.
+
+  Branches from the foundation F:   foundation -> Y -> X -> A -> C -> workpiece
+                                    foundation -> Z -> spindle -> tool
+  Frames and signs (the machine's own, stated here as machtool SPEC section 2 asks):
+  - F (link "foundation") is at the intersection of the A and C axes, axes parallel to X, Y, Z.
+  - Positive X and Y commands move the tool +X / +Y relative to the workpiece: the saddle (Y) and
+    the table (X) move -Y / -X.
+  - Z carries the spindle: the tool tip moves +Z.
+  - The trunnion turns the workpiece by R_x(a) then R_z(c) about F: the G-code axes of a workpiece
+    point w reached with indexation (a, c) are (x, y, z) = R_x(a) R_z(c) w.
+  - The Y, X, A and C joint frames and the workpiece frame W (= C frame) are at F with the axes at 0.
+  - The Z joint and spindle frames are at the spindle gauge point (0, 0, L) with the axes at 0;
+    the tool-tip frame is the spindle frame translated by (0, 0, -L), z axis along +Z.
+  Minimal link-error set (3 squareness errors with Y as the reference axis, the orientation of A,
+  the offset and orientation of C relative to A): EB0A EC0A EY0C EA0C EB0C EC0X EA0Z EB0Z.
+
+  Lengths in metres, angles in radians (URDF). The tool length is a xacro argument in mm.
+-->
+<robot name="xyzac-trt" xmlns:xacro="http://www.ros.org/wiki/xacro">
+  <xacro:arg name="tool_length" default="100.0"/>
+  <xacro:property name="L" value="${float($(arg tool_length)) / 1000.0}"/>
+  <xacro:property name="turns" value="${100 * 2 * pi}"/>
+
+  <machtool workpiece_frame="workpiece" tool_frame="tool" topology="WCAXYFZSt">
+    <minimal_link_errors>EB0A EC0A EY0C EA0C EB0C EC0X EA0Z EB0Z</minimal_link_errors>
+  </machtool>
+
+  <material name="cast"><color rgba="0.55 0.58 0.62 1"/></material>
+  <material name="carriage"><color rgba="0.25 0.45 0.70 1"/></material>
+  <material name="table"><color rgba="0.80 0.55 0.20 1"/></material>
+  <material name="tool"><color rgba="0.85 0.85 0.90 1"/></material>
+
+  <link name="foundation">
+    <visual>
+      <origin xyz="0 0 -0.35" rpy="0 0 0"/>
+      <geometry><box size="1.2 0.9 0.1"/></geometry>
+      <material name="cast"/>
+    </visual>
+  </link>
+
+  <joint name="Y" type="prismatic">
+    <parent link="foundation"/>
+    <child link="y_saddle"/>
+    <origin xyz="0 0 0" rpy="0 0 0"/>
+    <axis xyz="0 -1 0"/>
+    <limit lower="-0.25" upper="0.25" effort="10000" velocity="0.5"/>
+  </joint>
+  <link name="y_saddle">
+    <visual>
+      <origin xyz="0 0 -0.28" rpy="0 0 0"/>
+      <geometry><box size="0.7 0.5 0.04"/></geometry>
+      <material name="carriage"/>
+    </visual>
+  </link>
+
+  <joint name="X" type="prismatic">
+    <parent link="y_saddle"/>
+    <child link="x_table"/>
+    <origin xyz="0 0 0" rpy="0 0 0"/>
+    <axis xyz="-1 0 0"/>
+    <limit lower="-0.30" upper="0.30" effort="10000" velocity="0.5"/>
+  </joint>
+  <link name="x_table">
+    <visual>
+      <origin xyz="0 0 -0.24" rpy="0 0 0"/>
+      <geometry><box size="0.8 0.4 0.04"/></geometry>
+      <material name="carriage"/>
+    </visual>
+  </link>
+
+  <joint name="A" type="revolute">
+    <parent link="x_table"/>
+    <child link="a_trunnion"/>
+    <origin xyz="0 0 0" rpy="0 0 0"/>
+    <axis xyz="1 0 0"/>
+    <limit lower="${-radians(120)}" upper="${radians(120)}" effort="10000" velocity="1.0"/>
+  </joint>
+  <link name="a_trunnion">
+    <visual>
+      <origin xyz="0 0 -0.08" rpy="0 0 0"/>
+      <geometry><box size="0.45 0.3 0.04"/></geometry>
+      <material name="carriage"/>
+    </visual>
+  </link>
+
+  <joint name="C" type="revolute">
+    <parent link="a_trunnion"/>
+    <child link="c_table"/>
+    <origin xyz="0 0 0" rpy="0 0 0"/>
+    <axis xyz="0 0 1"/>
+    <limit lower="${-turns}" upper="${turns}" effort="10000" velocity="2.0"/>
+  </joint>
+  <link name="c_table">
+    <visual>
+      <origin xyz="0 0 -0.02" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.12" length="0.04"/></geometry>
+      <material name="table"/>
+    </visual>
+  </link>
+
+  <joint name="workpiece_mount" type="fixed">
+    <parent link="c_table"/>
+    <child link="workpiece"/>
+    <origin xyz="0 0 0" rpy="0 0 0"/>
+  </joint>
+  <link name="workpiece">
+    <visual>
+      <origin xyz="0 0 0.03" rpy="0 0 0"/>
+      <geometry><box size="0.08 0.08 0.06"/></geometry>
+      <material name="table"/>
+    </visual>
+  </link>
+
+  <joint name="Z" type="prismatic">
+    <parent link="foundation"/>
+    <child link="z_head"/>
+    <origin xyz="0 0 ${L}" rpy="0 0 0"/>
+    <axis xyz="0 0 1"/>
+    <limit lower="-0.20" upper="0.50" effort="10000" velocity="0.5"/>
+  </joint>
+  <link name="z_head">
+    <visual>
+      <origin xyz="0 0 0.15" rpy="0 0 0"/>
+      <geometry><box size="0.25 0.25 0.25"/></geometry>
+      <material name="cast"/>
+    </visual>
+  </link>
+
+  <joint name="spindle_mount" type="fixed">
+    <parent link="z_head"/>
+    <child link="spindle"/>
+    <origin xyz="0 0 0" rpy="0 0 0"/>
+  </joint>
+  <link name="spindle"/>
+
+  <joint name="tool_mount" type="fixed">
+    <parent link="spindle"/>
+    <child link="tool"/>
+    <origin xyz="0 0 ${-L}" rpy="0 0 0"/>
+  </joint>
+  <link name="tool">
+    <visual>
+      <origin xyz="0 0 ${L / 2}" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.005" length="${L}"/></geometry>
+      <material name="tool"/>
+    </visual>
+  </link>
+</robot>
