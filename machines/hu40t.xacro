@@ -24,7 +24,7 @@
   <xacro:property name="turns" value="${100 * 2 * pi}"/>
 
   <!-- What machtool reads: the frames by name and the machine's minimal link-error set (Eq. 4-3). -->
-  <machtool workpiece_frame="workpiece" tool_frame="tool" topology="WCBXFZYSt">
+  <machtool workpiece_frame="workpiece" tool_frame="tool" default_errors="hu40t/errors-first.yaml" default_program="hu40t/slot.nc" topology="WCBXFZYSt">
     <minimal_link_errors>EA0B EC0B EX0C EA0C EB0C EB0Z EA0Y EC0Y</minimal_link_errors>
   </machtool>
 

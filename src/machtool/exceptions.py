@@ -8,8 +8,22 @@ it in their message, so that the command line can print ``str(error)`` and nothi
 from __future__ import annotations
 
 
+def _rebuild(cls: type, message: str, state: dict) -> MachtoolError:
+    error = cls.__new__(cls)
+    Exception.__init__(error, message)
+    error.__dict__.update(state)
+    return error
+
+
 class MachtoolError(Exception):
-    """Root of every machtool error."""
+    """Root of every machtool error.
+
+    Errors pickle with their attributes (they cross process boundaries when a program is
+    compensated by worker processes).
+    """
+
+    def __reduce__(self) -> tuple:
+        return (_rebuild, (type(self), str(self), dict(self.__dict__)))
 
 
 class ErrorFileError(MachtoolError):

@@ -94,7 +94,7 @@ def compile_chain(
         The compiled chain.
     """
     frame = model.frames[model.getFrameId(frame_name)]
-    data = model.createData()
+    model.createData()
     constants: list[tuple[np.ndarray, np.ndarray]] = []
     joints: list[TrackedJoint] = []
     pending = pin.SE3.Identity()
@@ -237,6 +237,12 @@ def joint_twists_at(result: ChainResult, chain: Chain, point: np.ndarray,
             linear.append(a)
             angular.append(None)
     return linear, angular
+
+
+def times(A: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """``A B`` for stacks of 3×3 matrices (3, 3, N)."""
+    return (A[:, 0][:, None] * B[0][None, :] + A[:, 1][:, None] * B[1][None, :]
+            + A[:, 2][:, None] * B[2][None, :])
 
 
 def transpose_times(A: np.ndarray, B: np.ndarray) -> np.ndarray:

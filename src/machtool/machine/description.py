@@ -18,9 +18,9 @@ import io
 import math
 import os
 import xml.etree.ElementTree as ET
-from xml.parsers.expat import ExpatError
 from dataclasses import dataclass
 from pathlib import Path
+from xml.parsers.expat import ExpatError
 
 import numpy as np
 import xacro
@@ -69,6 +69,9 @@ class MachineDescription:
         topology: The topology code stated in the file (e.g. ``"WCBXFZYSt"``), or ``""``.
         tool_length: The tool length the file was processed with [m], or None if the file has no
             ``tool_length`` argument.
+        default_errors: The error file the machine names as its default (``default_errors``
+            attribute, relative to the machine file's directory), or None.
+        default_program: An example program the machine names (``default_program``), or None.
     """
 
     file: str
@@ -81,6 +84,8 @@ class MachineDescription:
     minimal_link_errors: tuple[str, ...]
     topology: str
     tool_length: float | None
+    default_errors: Path | None = None
+    default_program: Path | None = None
 
     @property
     def axis_names(self) -> tuple[str, ...]:
@@ -307,6 +312,10 @@ def parse_machine_urdf(text: str, *, file: str = "<string>") -> MachineDescripti
         file=file, urdf=urdf, robot=robot, axes=tuple(axes), workpiece_frame=workpiece_frame,
         tool_frame=tool_frame, root=roots[0], minimal_link_errors=minimal,
         topology=info.get("topology", ""), tool_length=tool_length,
+        default_errors=(Path(file).parent / info.get("default_errors")
+                        if info.get("default_errors") else None),
+        default_program=(Path(file).parent / info.get("default_program")
+                         if info.get("default_program") else None),
     )
 
 

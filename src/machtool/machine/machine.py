@@ -81,6 +81,35 @@ class _Compiled:
     tool: batch.Chain
 
 
+@dataclass(frozen=True)
+class DesiredCutterLocations:
+    """``^W T_DCL`` of N axis commands: the nominal tool poses in the nominal workpiece frame.
+
+    Attributes:
+        rotation: (3, 3, N).
+        translation: [m], (3, N).
+        targets: The commands they come from [m, rad], (N, n_axes).
+    """
+
+    rotation: np.ndarray
+    translation: np.ndarray
+    targets: np.ndarray
+
+    def __len__(self) -> int:
+        return self.targets.shape[0]
+
+    def chunk(self, start: int, stop: int) -> DesiredCutterLocations:
+        """The locations ``start:stop``."""
+        return DesiredCutterLocations(self.rotation[:, :, start:stop],
+                                      self.translation[:, start:stop],
+                                      self.targets[start:stop])
+
+    def chunk_indices(self, indices: np.ndarray) -> DesiredCutterLocations:
+        """The locations at ``indices``."""
+        return DesiredCutterLocations(self.rotation[:, :, indices],
+                                      self.translation[:, indices], self.targets[indices])
+
+
 class Machine:
     """A five-axis (or any-axis) machine, nominal and actual.
 
@@ -287,59 +316,99 @@ class Machine:
         """^W T_DCL for a chunk of targets: (R (3,3,N), p (3,N))."""
         c = self._compiled
         n = Q0.shape[0]
-        W = batch.evaluate_chain(c.nominal_workpiece, self._values(c.nominal_workpiece, Q0, None), n)
-        T = batch.evaluate_chain(c.nominal_tool, self._values(c.nominal_tool, Q0, None), n)
+        wp, tool = c.nominal_workpiece, c.nominal_tool
+        W = batch.evaluate_chain(wp, self._values(wp, Q0, None), n)
+        T = batch.evaluate_chain(tool, self._values(tool, Q0, None), n)
         return batch.transpose_times(W.R, T.R), batch.transpose_apply(W.R, T.p - W.p)
 
-    def _error_chunk(self, Q: np.ndarray, Q0: np.ndarray, compiled: _Compiled, record: bool):
+    def desired_cutter_locations(self, targets: np.ndarray) -> DesiredCutterLocations:
+        """The DCL of axis commands (nominal machine).
+
+        Args:
+            targets: Axis commands [m, rad], shape (N, n_axes).
+        """
+        Q0 = self._check_q(np.atleast_2d(targets))
+        R = np.empty((3, 3, Q0.shape[0]))
+        p = np.empty((3, Q0.shape[0]))
+        for start in range(0, Q0.shape[0], CHUNK):
+            R[:, :, start:start + CHUNK], p[:, start:start + CHUNK] = \
+                self._dcl(Q0[start:start + CHUNK])
+        return DesiredCutterLocations(R, p, Q0)
+
+    def _error_chunk(self, Q: np.ndarray, dcl: tuple[np.ndarray, np.ndarray],
+                     compiled: _Compiled, record: bool):
         n = Q.shape[0]
         motion = self._motion_values(Q)
         W = batch.evaluate_chain(compiled.workpiece, self._values(compiled.workpiece, Q, motion),
                                  n, record=record)
         T = batch.evaluate_chain(compiled.tool, self._values(compiled.tool, Q, motion), n,
                                  record=record)
-        RD, pD = self._dcl(Q0)
+        RD, pD = dcl
         RG = batch.transpose_times(W.R, T.R)
         pG = batch.transpose_apply(W.R, T.p - W.p)
         RM = batch.transpose_times(RD, RG)
         pM = batch.transpose_apply(RD, pG - pD)
         return W, T, RD, RM, pM, motion
 
-    def _chunks(self, Q: np.ndarray, targets: np.ndarray | None):
+    def _chunks(self, Q: np.ndarray, targets: np.ndarray | None,
+                dcl: DesiredCutterLocations | None = None):
+        """Yield (start, Q chunk, (R_D, p_D) chunk)."""
         Q = self._check_q(np.atleast_2d(Q))
-        Q0 = Q if targets is None else self._check_q(np.atleast_2d(targets))
-        if Q0.shape != Q.shape:
-            raise AxisValueError(str(Q0.shape), f"targets must have the shape of Q {Q.shape}")
+        if dcl is not None:
+            if len(dcl) != Q.shape[0]:
+                raise AxisValueError(str(Q.shape), f"{len(dcl)} DCLs for {Q.shape[0]} points")
+        elif targets is not None:
+            Q0 = self._check_q(np.atleast_2d(targets))
+            if Q0.shape != Q.shape:
+                raise AxisValueError(str(Q0.shape), f"targets must have the shape of Q {Q.shape}")
         for start in range(0, Q.shape[0], CHUNK):
-            yield start, Q[start:start + CHUNK], Q0[start:start + CHUNK]
+            q = Q[start:start + CHUNK]
+            if dcl is not None:
+                d = dcl.chunk(start, start + q.shape[0])
+                yield start, q, (d.rotation, d.translation)
+            else:
+                q0 = q if targets is None else Q0[start:start + CHUNK]
+                yield start, q, self._dcl(q0)
 
     def twists(self, Q: np.ndarray, targets: np.ndarray | None = None, *,
-               small_angle: bool = False) -> np.ndarray:
+               small_angle: bool = False, dcl: DesiredCutterLocations | None = None,
+               ) -> np.ndarray:
         """Batch :meth:`twist`.
 
         Args:
             Q: Axis values [m, rad], shape (N, n_axes).
             targets: DCL commands, shape (N, n_axes); default ``Q``.
             small_angle: Eq. 3-13 instead of Eq. 3-11.
+            dcl: Precomputed DCLs (see :meth:`desired_cutter_locations`), instead of targets.
 
         Returns:
             τv [m, rad], shape (N, 6).
         """
         Q = np.atleast_2d(Q)
         out = np.empty((Q.shape[0], 6))
-        for start, q, q0 in self._chunks(Q, targets):
-            _, _, _, RM, pM, _ = self._error_chunk(q, q0, self._compiled, record=False)
+        for start, q, d in self._chunks(Q, targets, dcl):
+            _, _, _, RM, pM, _ = self._error_chunk(q, d, self._compiled, record=False)
             out[start:start + q.shape[0]] = twist_from_pose(RM, pM, small_angle=small_angle)
         return out
 
     def _columns(self, W: batch.ChainResult, T: batch.ChainResult, compiled: _Compiled,
                  RD: np.ndarray, RM: np.ndarray, motion: list, n: int,
                  parameters: Sequence[str]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Twist, axis Jacobian and parameter columns for one chunk."""
+        """Exact-twist rpy angles, axis Jacobian and parameter columns for one chunk.
+
+        Each column is the world twist of the joints of one axis (or parameter) as a velocity
+        field at the actual tool tip, negated on the workpiece branch, rotated into the DCL
+        frame (``R_Dᵀ R_Wᵀ``), its angular part mapped to rpy rates (Eq. 3-11).
+        """
         n_axes = self.n_axes
-        lin = np.zeros((3, n, n_axes + len(parameters)))
-        ang = np.zeros((3, n, n_axes + len(parameters)))
+        n_cols = n_axes + len(parameters)
+        lin: list[np.ndarray | None] = [None] * n_cols
+        ang: list[np.ndarray | None] = [None] * n_cols
         param_index = {name: i for i, name in enumerate(parameters)}
+
+        def add(store: list, col: int, value: np.ndarray) -> None:
+            store[col] = value if store[col] is None else store[col] + value
+
         for result, chain, sign in ((T, compiled.tool, 1.0), (W, compiled.workpiece, -1.0)):
             linear, angular = batch.joint_twists_at(result, chain, T.p)
             for joint, v, w in zip(chain.joints, linear, angular, strict=True):
@@ -350,43 +419,57 @@ class Machine:
                     coef = sign * motion[col][1][:, joint.component]
                 else:
                     col, coef = n_axes + param_index[joint.name], sign
-                lin[:, :, col] += v * coef
+                add(lin, col, v * coef)
                 if w is not None:
-                    ang[:, :, col] += w * coef
-        # World → DCL frame: Q = R_Dᵀ R_Wᵀ, then rpy rates (exact twist, Eq. 3-11).
-        RWD = np.matmul(np.moveaxis(W.R, 2, 0), np.moveaxis(RD, 2, 0))  # (N,3,3) = R_W R_D
-        RWD = np.moveaxis(RWD, 0, 2)
-        dp = batch.transpose_apply(RWD, lin)
-        omega = batch.transpose_apply(RWD, ang)
+                    add(ang, col, w * coef)
+        A = batch.times(W.R, RD)  # DCL orientation in the world: (R_W R_D); columns use Aᵀ
         rpy = rpy_from_rotations(RM)
-        drpy = rpy_rates_from_angular_velocity(rpy, omega)
-        jac = np.concatenate((dp, drpy))  # (6, N, cols)
-        return rpy, jac[:, :, :n_axes], jac[:, :, n_axes:]
+        jac = np.zeros((6, n_cols, n))
+        for col in range(n_cols):
+            if lin[col] is not None:
+                jac[:3, col] = batch.transpose_apply(A, lin[col])
+            if ang[col] is not None:
+                omega = batch.transpose_apply(A, ang[col])
+                jac[3:, col] = rpy_rates_from_angular_velocity(rpy, omega)
+        return rpy, jac[:, :n_axes], jac[:, n_axes:]
 
     def axis_jacobians(self, Q: np.ndarray, targets: np.ndarray | None = None
                        ) -> np.ndarray:
         """Batch :meth:`axis_jacobian`: shape (N, 6, n_axes)."""
         return self.twists_and_jacobians(Q, targets)[1]
 
-    def twists_and_jacobians(self, Q: np.ndarray, targets: np.ndarray | None = None
+    def twists_and_jacobians(self, Q: np.ndarray, targets: np.ndarray | None = None, *,
+                             dcl: DesiredCutterLocations | None = None,
                              ) -> tuple[np.ndarray, np.ndarray]:
+        twists, jacobians = self.twists_and_jacobians_cm(Q, targets, dcl=dcl)
+        return twists, np.ascontiguousarray(np.moveaxis(jacobians, 2, 0))
+
+    def twists_and_jacobians_cm(self, Q: np.ndarray, targets: np.ndarray | None = None, *,
+                                dcl: DesiredCutterLocations | None = None,
+                                ) -> tuple[np.ndarray, np.ndarray]:
         """Exact twists and axis Jacobians together (one kinematics pass).
 
+        Args:
+            Q: Axis values [m, rad], shape (N, n_axes).
+            targets: DCL commands, shape (N, n_axes); default ``Q``.
+            dcl: Precomputed DCLs, instead of targets.
+
         Returns:
-            ``(τv (N, 6) [m, rad], J (N, 6, n_axes))``.
+            ``(τv (N, 6) [m, rad], J (N, 6, n_axes))`` from :meth:`twists_and_jacobians`; the
+            component-major :meth:`twists_and_jacobians_cm` returns ``J`` as (6, n_axes, N).
         """
         Q = np.atleast_2d(Q)
         N = Q.shape[0]
         twists = np.empty((N, 6))
-        jacobians = np.empty((N, 6, self.n_axes))
+        jacobians = np.empty((6, self.n_axes, N))
         compiled = self._compiled
-        for start, q, q0 in self._chunks(Q, targets):
+        for start, q, d in self._chunks(Q, targets, dcl):
             n = q.shape[0]
-            W, T, RD, RM, pM, motion = self._error_chunk(q, q0, compiled, record=True)
+            W, T, RD, RM, pM, motion = self._error_chunk(q, d, compiled, record=True)
             rpy, jac, _ = self._columns(W, T, compiled, RD, RM, motion, n, ())
             twists[start:start + n, :3] = pM.T
             twists[start:start + n, 3:] = rpy.T
-            jacobians[start:start + n] = np.moveaxis(jac, 1, 0)
+            jacobians[:, :, start:start + n] = jac
         return twists, jacobians
 
     def sensitivities(self, Q: np.ndarray, names: Sequence[str] | None = None) -> np.ndarray:
@@ -395,11 +478,11 @@ class Machine:
         compiled = self._compile(tracked_parameters=names)
         Q = np.atleast_2d(Q)
         out = np.empty((Q.shape[0], 6, len(names)))
-        for start, q, q0 in self._chunks(Q, None):
+        for start, q, d in self._chunks(Q, None):
             n = q.shape[0]
-            W, T, RD, RM, pM, motion = self._error_chunk(q, q0, compiled, record=True)
+            W, T, RD, RM, _pM, motion = self._error_chunk(q, d, compiled, record=True)
             _, _, cols = self._columns(W, T, compiled, RD, RM, motion, n, names)
-            out[start:start + n] = np.moveaxis(cols, 1, 0)
+            out[start:start + n] = np.moveaxis(cols, 2, 0)
         return out
 
     def _parameter_names(self, names: Sequence[str] | None) -> tuple[str, ...]:
@@ -552,4 +635,4 @@ class MachineState:
         return self._twist_derivative(self.relative_jacobian[:, idx])
 
 
-__all__ = ["TWIST_NAMES", "Machine", "MachineState"]
+__all__ = ["TWIST_NAMES", "DesiredCutterLocations", "Machine", "MachineState"]

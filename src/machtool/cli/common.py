@@ -1,0 +1,94 @@
+"""Shared pieces of the command line: loading a machine and its errors, axis words, units."""
+
+from __future__ import annotations
+
+import argparse
+import math
+import re
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from machtool.errors.errorset import ErrorSet
+from machtool.errors.io import load_error_file
+from machtool.exceptions import AxisValueError
+from machtool.machine import Machine, load_machine_description
+from machtool.units import DEG_PER_RAD, MM_PER_M
+
+_WORD = re.compile(r"\s*([A-Za-z])\s*([-+]?(?:\d+\.?\d*|\.\d+))\s*")
+
+
+def add_machine_arguments(parser: argparse.ArgumentParser) -> None:
+    """The machine, its error file and the tool length."""
+    parser.add_argument("machine", nargs="?", default="hu40t",
+                        help="machine file: path, or name/stem in machines/ (default: hu40t)")
+    parser.add_argument("--urdf", dest="machine_option", metavar="MACHINE",
+                        help="same as the positional MACHINE")
+    parser.add_argument("--errors", metavar="FILE",
+                        help="error-parameter YAML file (default: the machine's default_errors; "
+                             "'none' for the error-free machine)")
+    parser.add_argument("--tool-length", type=float, metavar="MM",
+                        help="tool length [mm] (default: the machine file's)")
+
+
+def load_machine(args: argparse.Namespace) -> Machine:
+    """Machine and errors from parsed arguments."""
+    name = args.machine_option or args.machine
+    tool_length = None if args.tool_length is None else args.tool_length / MM_PER_M
+    description = load_machine_description(name, tool_length=tool_length)
+    return Machine(description, load_errors(args.errors, description.default_errors))
+
+
+def load_errors(option: str | None, default: Path | None) -> ErrorSet:
+    """The error set named on the command line, the machine's default, or zero."""
+    if option is not None and option.lower() == "none":
+        return ErrorSet.zero()
+    if option is not None:
+        return load_error_file(option)
+    if default is not None and default.is_file():
+        return load_error_file(default)
+    return ErrorSet.zero()
+
+
+def parse_axis_words(text: str, axis_names: Sequence[str], rotary: Sequence[bool]
+                     ) -> np.ndarray:
+    """Axis values from G-code-like words, e.g. ``"X60 Y-15 Z20 B90 C0"``.
+
+    Args:
+        text: Words in mm and degrees; omitted axes are 0.
+        axis_names: The machine's axis letters.
+        rotary: Which of them are rotary.
+
+    Returns:
+        Axis values [m, rad] in machine order.
+
+    Raises:
+        AxisValueError: For text that is not axis words of this machine.
+    """
+    values = np.zeros(len(axis_names))
+    seen: set[str] = set()
+    position = 0
+    text = text.strip()
+    while position < len(text):
+        match = _WORD.match(text, position)
+        if match is None:
+            raise AxisValueError(text, f"cannot read axis words from column {position + 1}; "
+                                 f"expected words like 'X60 B90' for axes {' '.join(axis_names)}")
+        letter, number = match.group(1).upper(), float(match.group(2))
+        if letter not in axis_names:
+            raise AxisValueError(text, f"no axis {letter} (axes: {' '.join(axis_names)})")
+        if letter in seen:
+            raise AxisValueError(text, f"axis {letter} given twice")
+        if not math.isfinite(number):
+            raise AxisValueError(text, f"{letter} is not finite")
+        seen.add(letter)
+        k = list(axis_names).index(letter)
+        values[k] = number / (DEG_PER_RAD if rotary[k] else MM_PER_M)
+        position = match.end()
+    return values
+
+
+def axes_to_program_units(q: np.ndarray, rotary: Sequence[bool]) -> np.ndarray:
+    """Axis values [m, rad] → [mm, deg]."""
+    return np.where(rotary, np.asarray(q) * DEG_PER_RAD, np.asarray(q) * MM_PER_M)

@@ -1,0 +1,197 @@
+"""Regular compensation: Gauss–Newton on the axis Jacobian (Givi 2015, Eq. 3-16, 3-17, Fig. 3-3).
+
+For each axis command ``q0`` the DCL is fixed (the nominal tool pose at ``q0``) and the axis
+correction ``Δ`` is iterated::
+
+    Δ ← Δ − J(q0 + Δ)⁺ τv(q0 + Δ)
+
+with ``J = ∂τv/∂q`` (SPEC §5) until the update is below the tolerance. ``−τv`` is the correction
+twist of Eq. 3-15 to first order; iterating makes the answer numerically exact (Fig. 3-3). The
+least squares is unweighted in SI units (m and rad) as in the thesis; since the three linear axes
+span every translation, the weighting of lengths against angles does not change the solution of
+a five-axis machine: what remains is the one rotation the two rotary axes cannot produce
+(about the axis normal to both), see :func:`split_residual`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from machtool.machine import Machine
+
+
+@dataclass(frozen=True)
+class CompensationResult:
+    """Regular compensation of N axis commands.
+
+    Attributes:
+        nominal: Original axis commands [m, rad], (N, n_axes).
+        compensated: Corrected axis commands [m, rad], (N, n_axes).
+        before: Volumetric error twist at the original commands [m, rad], (N, 6).
+        after: Volumetric error twist at the corrected commands, same DCL [m, rad], (N, 6).
+        iterations: Updates applied per point, (N,).
+        converged: Whether the final proposed update was below the tolerance, (N,).
+        last_update: Largest applied (or, when not converged, proposed) update of the last
+            iteration, lengths in [m] and angles in [rad], (N,).
+    """
+
+    nominal: np.ndarray
+    compensated: np.ndarray
+    before: np.ndarray
+    after: np.ndarray
+    iterations: np.ndarray
+    converged: np.ndarray
+    last_update: np.ndarray
+
+    @property
+    def correction(self) -> np.ndarray:
+        """``Δaxis = compensated − nominal`` [m, rad], (N, n_axes)."""
+        return self.compensated - self.nominal
+
+    def __len__(self) -> int:
+        return self.nominal.shape[0]
+
+
+def _cholesky(A: np.ndarray) -> np.ndarray:
+    """Cholesky factors of a stack of SPD matrices, component-major: A (n, n, N) → L (n, n, N).
+
+    A batched LAPACK call costs microseconds per 5×5 matrix; this loop over the n(n+1)/2
+    entries works on contiguous N-vectors instead.
+    """
+    n = A.shape[0]
+    L = np.zeros_like(A)
+    for j in range(n):
+        d = A[j, j] - sum(L[j, k] * L[j, k] for k in range(j))
+        L[j, j] = np.sqrt(d)
+        inv = 1.0 / L[j, j]
+        for i in range(j + 1, n):
+            L[i, j] = (A[i, j] - sum(L[i, k] * L[j, k] for k in range(j))) * inv
+    return L
+
+
+def _cholesky_solve(L: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Solve ``L Lᵀ x = b`` for stacks: L (n, n, N), b (n, N) → x (n, N)."""
+    n = L.shape[0]
+    y = [None] * n
+    for i in range(n):
+        y[i] = (b[i] - sum(L[i, k] * y[k] for k in range(i))) / L[i, i]
+    x = [None] * n
+    for i in reversed(range(n)):
+        x[i] = (y[i] - sum(L[k, i] * x[k] for k in range(i + 1, n))) / L[i, i]
+    return np.stack(x)
+
+
+def _normal_matrix(J: np.ndarray) -> np.ndarray:
+    """``JᵀJ`` of component-major Jacobians: J (6, n, N) → (n, n, N)."""
+    n = J.shape[1]
+    A = np.empty((n, n, J.shape[2]))
+    for j in range(n):
+        for k in range(j, n):
+            A[j, k] = A[k, j] = np.einsum("in,in->n", J[:, j], J[:, k])
+    return A
+
+
+def _transpose_times(J: np.ndarray, twist: np.ndarray) -> np.ndarray:
+    """``Jᵀ τ``: J (6, n, N), τ (N, 6) → (n, N)."""
+    return np.einsum("ijn,ni->jn", J, twist)
+
+
+def compensate(
+    machine: Machine,
+    targets: np.ndarray,
+    *,
+    tolerance_length: float = 1e-12,
+    tolerance_angle: float = 1e-9,
+    max_iterations: int = 12,
+    jacobian_updates: int = 2,
+) -> CompensationResult:
+    """Regular compensation of axis commands (Eq. 3-17, iterated as in Fig. 3-3).
+
+    Iteration ``k`` evaluates the twist at the current commands and proposes the update
+    ``−J⁺ τv``; a point whose proposed update is below the tolerance has converged and keeps its
+    current commands, so ``after`` is the exact twist there. The Jacobian is re-evaluated for the
+    first ``jacobian_updates`` iterations and then kept (a chord step): after two Gauss–Newton
+    updates it differs from the one at the solution by the square of the error (≈1e-8
+    relative), which changes neither the limit nor the tolerance reached.
+
+    Args:
+        machine: The actual machine (its errors are what is compensated).
+        targets: Original axis commands ``q0`` [m, rad], shape (N, n_axes).
+        tolerance_length: Converged when every linear-axis update is below this [m]
+            (default 1e-12 m = 1e-9 mm).
+        tolerance_angle: ... and every rotary-axis update below this [rad] (default 1e-9).
+        max_iterations: Iteration cap; points still moving then have ``converged`` False.
+        jacobian_updates: Iterations that re-evaluate the Jacobian (≥ 1; a large value gives
+            plain Gauss–Newton).
+
+    Returns:
+        The corrected commands with their diagnostics (``iterations`` counts the updates
+        applied).
+    """
+    Q0 = np.atleast_2d(np.asarray(targets, dtype=float))
+    n = Q0.shape[0]
+    dcl = machine.desired_cutter_locations(Q0)
+    tolerance = np.where(machine.rotary, tolerance_angle, tolerance_length)
+    Q = Q0.copy()
+    iterations = np.zeros(n, dtype=int)
+    converged = np.zeros(n, dtype=bool)
+    last = np.zeros(n)
+    before = np.empty((n, 6))
+    after = np.empty((n, 6))
+    factor = np.empty((machine.n_axes, machine.n_axes, n))
+    jacobian = np.empty((6, machine.n_axes, n))
+    active = np.arange(n)
+    for iteration in range(max_iterations + 1):
+        if active.size == 0:
+            break
+        sub = dcl if active.size == n else dcl.chunk_indices(active)
+        if iteration < jacobian_updates:
+            twist, J = machine.twists_and_jacobians_cm(Q[active], dcl=sub)
+            jacobian[:, :, active] = J
+            factor[:, :, active] = _cholesky(_normal_matrix(J))
+        else:
+            twist = machine.twists(Q[active], dcl=sub)
+        if iteration == 0:
+            before[active] = twist
+        after[active] = twist
+        L = factor if active.size == n else factor[:, :, active]
+        Jact = jacobian if active.size == n else jacobian[:, :, active]
+        step = -_cholesky_solve(L, _transpose_times(Jact, twist)).T
+        done = np.all(np.abs(step) < tolerance, axis=1)
+        converged[active[done]] = True
+        moving = active[~done]
+        last[moving] = np.max(np.abs(step[~done]), axis=1)
+        if iteration == max_iterations:
+            break
+        Q[moving] += step[~done]
+        iterations[moving] += 1
+        active = moving
+    return CompensationResult(Q0, Q, before, after, iterations, converged, last)
+
+
+def split_residual(machine: Machine, Q: np.ndarray, twist: np.ndarray,
+                   targets: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Split a residual twist into its compensable and uncompensable parts.
+
+    The axes can produce (to first order) the twists in the range of ``J(q)``; the part of the
+    residual orthogonal to that range cannot be compensated by any axis change: for a five-axis
+    machine it is the rotation about the normal to both rotary axes (EAV at b = 0 on hu40t, the
+    tool axis at b = ±90°).
+
+    Args:
+        machine: The actual machine.
+        Q: Axis commands at which the residual was evaluated [m, rad], (N, n_axes).
+        twist: Residual twists [m, rad], (N, 6).
+        targets: The DCL commands of the residual (default ``Q``).
+
+    Returns:
+        ``(compensable, uncompensable)`` twists [m, rad], (N, 6) each, summing to ``twist``.
+    """
+    _, J = machine.twists_and_jacobians(Q, targets)
+    U, _, _ = np.linalg.svd(J, full_matrices=True)
+    left_null = U[:, :, J.shape[2]:]  # (N, 6, 6 - n)
+    coefficients = np.einsum("nik,ni->nk", left_null, twist)
+    uncompensable = np.einsum("nik,nk->ni", left_null, coefficients)
+    return twist - uncompensable, uncompensable

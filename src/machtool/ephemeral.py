@@ -1,0 +1,815 @@
+"""Ephemeral G-code: compensate a whole program (Givi 2015 §3.5.2, Fig. 3-4, Table 3-3; SPEC §6).
+
+Data flow, one chunk of blocks at a time (a million-block program never sits in memory)::
+
+    G-code lines ──reader──▶ blocks with absolute axis targets [mm, deg]
+      ──split──▶ points: block end points + intermediate points along long feed moves
+      ──axes──▶ machine axis commands q0 [m, rad] (TCP programs: nominal inverse kinematics)
+      ──compensate──▶ q0 + Δ (regular Gauss–Newton, :mod:`machtool.compensation`)
+      ──checks──▶ finite, within axis limits, |Δ| ≤ max correction
+      ──writer──▶ G-code lines (TCP programs: nominal forward kinematics back to X Y Z)
+
+Choices (where the SPEC is silent):
+
+- Only feed moves (G1, and the chords of linearised G2/G3 arcs) are split; rapid G0 moves are
+  compensated at their end points only, since a control does not interpolate them along a line.
+- A segment of a feed move is split into ``ceil(L / max_segment)`` equal parts in axis space
+  (program space with ``--program-frame tcp``), ``L`` the tool-tip path length relative to the
+  workpiece estimated from 8 sub-chords of the nominal tool-tip path.
+- Under G93 (inverse time) the F number of each part is the block's F divided by the part's
+  fraction of the block's path length; under G94/G95 inserted lines carry the block's F.
+- The tool length of a block is ``--tool-length`` if given, else the H number's entry of the
+  tool table, else the machine file's default.
+- Work offsets G54–G59 are taken as zero: program coordinates are the machine model's
+  coordinates (the model's F is the program zero, as in the thesis's programs).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import math
+import os
+import tempfile
+import time
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from dataclasses import dataclass, field
+from enum import Enum
+from pathlib import Path
+from typing import IO
+
+import numpy as np
+
+from machtool.compensation import compensate
+from machtool.errors.errorset import ErrorSet
+from machtool.exceptions import CompensationError, GcodeError
+from machtool.gcode import (
+    Block,
+    BlockKind,
+    FeedMode,
+    ProgramReader,
+    ProgramWriter,
+    ReaderOptions,
+    WriterOptions,
+    lex_line,
+    split_line_ending,
+)
+from machtool.machine import Machine, MachineDescription, load_machine_description
+from machtool.units import DEG_PER_RAD, MM_PER_M, UM_PER_M, URAD_PER_RAD
+from machtool.volumetric import TWIST_NAMES
+
+
+class ProgramFrame(Enum):
+    """What the program's X Y Z words mean."""
+
+    AXES = "axes"  # machine axis values (the thesis's programs)
+    TCP = "tcp"    # tool tip in the workpiece frame, for TCP-mode controls (G43.4, M128, TRAORI)
+
+
+@dataclass(frozen=True)
+class EphemeralOptions:
+    """Options of :func:`compensate_program`.
+
+    Attributes:
+        max_segment: Feed moves longer than this are split [mm] (thesis: 8 mm).
+        program_frame: Meaning of the program's linear axis words.
+        max_correction_length: Largest allowed linear-axis correction [mm].
+        max_correction_angle: Largest allowed rotary-axis correction [deg].
+        tool_length: Tool length for every block [mm], or None.
+        tool_table: H number → tool length [mm].
+        reader: G-code reader options (dialect, arcs, passthrough).
+        writer: G-code writer options (resolution, inserted-line marker).
+        chunk_blocks: Blocks per processing chunk.
+        jobs: Worker processes compensating chunks while the main process reads and writes;
+            0 chooses: one per core for programs over 2 MB, else none (in-process).
+    """
+
+    max_segment: float = 8.0
+    program_frame: ProgramFrame = ProgramFrame.AXES
+    max_correction_length: float = 1.0
+    max_correction_angle: float = 0.1
+    tool_length: float | None = None
+    tool_table: Mapping[int, float] = field(default_factory=dict)
+    reader: ReaderOptions = field(default_factory=ReaderOptions)
+    writer: WriterOptions = field(default_factory=WriterOptions)
+    chunk_blocks: int = 20000
+    jobs: int = 0
+
+
+@dataclass
+class EphemeralSummary:
+    """What :func:`compensate_program` did.
+
+    Lengths in [m] and angles in [rad] (SI, as the core); :meth:`as_dict` gives µm / µrad.
+
+    Attributes:
+        source: Input program.
+        output: Output program.
+        blocks: Source lines read.
+        motion_blocks: Blocks that move an axis.
+        points: Points compensated (block end points and inserted points).
+        inserted: Inserted intermediate points (including arc points).
+        passthrough: (line, reason) of unsupported blocks copied uncompensated.
+        max_before_length: Largest |(EXV, EYV, EZV)| before compensation [m].
+        max_before_angle: Largest |(EAV, EBV, ECV)| before [rad].
+        max_after_length: Largest translational residual after [m].
+        max_after_angle: Largest angular residual after [rad] (includes the rotation the rotary
+            axes cannot produce, see :func:`machtool.compensation.split_residual`).
+        max_iterations: Most Gauss–Newton updates at one point.
+        mean_iterations: Mean updates per point.
+        unconverged: Points whose last update was still above the tolerance.
+        seconds: Wall time.
+    """
+
+    source: str
+    output: str
+    blocks: int = 0
+    motion_blocks: int = 0
+    points: int = 0
+    inserted: int = 0
+    passthrough: list[tuple[int, str]] = field(default_factory=list)
+    max_before_length: float = 0.0
+    max_before_angle: float = 0.0
+    max_after_length: float = 0.0
+    max_after_angle: float = 0.0
+    max_iterations: int = 0
+    mean_iterations: float = 0.0
+    unconverged: int = 0
+    seconds: float = 0.0
+
+    def as_dict(self) -> dict:
+        """JSON-ready summary, errors in µm / µrad."""
+        return {
+            "source": self.source, "output": self.output, "blocks": self.blocks,
+            "motion_blocks": self.motion_blocks, "points_compensated": self.points,
+            "points_inserted": self.inserted,
+            "uncompensated_blocks": [{"line": n, "reason": r} for n, r in self.passthrough],
+            "max_error_before": {"length": self.max_before_length * UM_PER_M,
+                                 "angle": self.max_before_angle * URAD_PER_RAD},
+            "max_error_after": {"length": self.max_after_length * UM_PER_M,
+                                "angle": self.max_after_angle * URAD_PER_RAD},
+            "iterations": {"max": self.max_iterations, "mean": self.mean_iterations},
+            "unconverged_points": self.unconverged, "seconds": self.seconds,
+        }
+
+
+class MachineSet:
+    """Machines of one machine file and error set, one per tool length (cached).
+
+    Args:
+        name: Machine file (path, file name or stem).
+        errors: The error set to compensate.
+    """
+
+    def __init__(self, name: str | os.PathLike[str], errors: ErrorSet) -> None:
+        self.name = name
+        self.errors = errors
+        self._machines: dict[float | None, Machine] = {}
+        self.default = self.get(None)
+
+    @property
+    def description(self) -> MachineDescription:
+        """The description at the file's default tool length."""
+        return self.default.description
+
+    def get(self, tool_length: float | None) -> Machine:
+        """The machine with a tool length [mm] (None: the file's default)."""
+        key = None if tool_length is None else round(float(tool_length), 9)
+        machine = self._machines.get(key)
+        if machine is None:
+            description = load_machine_description(
+                self.name, tool_length=None if key is None else key / MM_PER_M)
+            machine = Machine(description, self.errors)
+            self._machines[key] = machine
+        return machine
+
+
+def _program_to_si(values: np.ndarray, rotary: np.ndarray) -> np.ndarray:
+    return np.where(rotary, values / DEG_PER_RAD, values / MM_PER_M)
+
+
+def _si_to_program(values: np.ndarray, rotary: np.ndarray) -> np.ndarray:
+    return np.where(rotary, values * DEG_PER_RAD, values * MM_PER_M)
+
+
+def _tool_length(block: Block, options: EphemeralOptions) -> float | None:
+    if options.tool_length is not None:
+        return options.tool_length
+    if block.tool is not None and block.tool in options.tool_table:
+        return float(options.tool_table[block.tool])
+    return None
+
+
+class _Compensator:
+    """Compensates the points of chunks and checks them (the middle of the data flow)."""
+
+    def __init__(self, machines: MachineSet, options: EphemeralOptions) -> None:
+        self.machines = machines
+        self.options = options
+        machine = machines.default
+        self.rotary = machine.rotary
+        self.axis_names = machine.axis_names
+        self.linear = np.flatnonzero(~self.rotary)
+        self.max_correction = np.where(self.rotary, options.max_correction_angle / DEG_PER_RAD,
+                                       options.max_correction_length / MM_PER_M)
+
+    def axes_of(self, machine: Machine, program: np.ndarray) -> np.ndarray:
+        """Machine axis commands [m, rad] of program points [mm, deg]."""
+        si = _program_to_si(program, self.rotary)
+        if self.options.program_frame is ProgramFrame.AXES:
+            return si
+        return machine.inverse_kinematics(si[:, self.linear], si[:, self.rotary])
+
+    def program_of(self, machine: Machine, axes: np.ndarray) -> np.ndarray:
+        """Program values [mm, deg] of machine axis commands [m, rad]."""
+        if self.options.program_frame is ProgramFrame.TCP:
+            tip = machine.desired_cutter_locations(axes).translation.T  # nominal tip in W
+            out = axes.copy()
+            out[:, self.linear] = tip
+            axes = out
+        return _si_to_program(axes, self.rotary)
+
+    def path_lengths(self, machine: Machine, start: np.ndarray, end: np.ndarray) -> np.ndarray:
+        """Tool-tip path length relative to the workpiece of axis-space (or TCP) segments [mm].
+
+        Args:
+            machine: Nominal geometry to use.
+            start: Segment starts in program units [mm, deg], (M, n).
+            end: Segment ends, (M, n).
+        """
+        linear_program = np.linalg.norm((end - start)[:, self.linear], axis=1)
+        if self.options.program_frame is ProgramFrame.TCP:
+            return linear_program
+        moving_rotary = np.any(end[:, self.rotary] != start[:, self.rotary], axis=1)
+        lengths = linear_program.copy()
+        if np.any(moving_rotary):
+            s, e = start[moving_rotary], end[moving_rotary]
+            samples = 8
+            fractions = np.linspace(0.0, 1.0, samples + 1)
+            path = s[None] + fractions[:, None, None] * (e - s)[None]
+            flat = _program_to_si(path.reshape(-1, path.shape[-1]), self.rotary)
+            tips = machine.desired_cutter_locations(flat).translation.T.reshape(
+                samples + 1, -1, 3)
+            lengths[moving_rotary] = np.sum(np.linalg.norm(np.diff(tips, axis=0), axis=2),
+                                            axis=0) * MM_PER_M
+        return lengths
+
+    def run(self, machine: Machine, program: np.ndarray, lines: np.ndarray):
+        """Compensate points given in program units; returns (result, compensated program)."""
+        targets = self.axes_of(machine, program)
+        result = compensate(machine, targets)
+        correction = result.correction
+        compensated = result.compensated
+        bad = ~np.all(np.isfinite(compensated), axis=1) | ~np.all(np.isfinite(result.after),
+                                                                   axis=1)
+        if np.any(bad):
+            i = int(np.flatnonzero(bad)[0])
+            raise CompensationError(int(lines[i]), "the compensation is not finite (NaN)",
+                                    "check the error file and the axis values")
+        too_large = np.abs(correction) > self.max_correction
+        if np.any(too_large):
+            i, k = (int(v) for v in np.argwhere(too_large)[0])
+            unit, scale = ("deg", DEG_PER_RAD) if self.rotary[k] else ("mm", MM_PER_M)
+            raise CompensationError(
+                int(lines[i]), f"correction of {self.axis_names[k]} is "
+                f"{correction[i, k] * scale:.6g} {unit}, above --max-correction",
+                f"at most {self.max_correction[k] * scale:g} {unit}; near a singularity "
+                "(e.g. B = 0) the regular compensation asks for large rotary moves")
+        for k, axis in enumerate(machine.axes):
+            outside = (compensated[:, k] < axis.lower - 1e-12) | \
+                (compensated[:, k] > axis.upper + 1e-12)
+            if np.any(outside):
+                i = int(np.flatnonzero(outside)[0])
+                scale, unit = (DEG_PER_RAD, "deg") if axis.rotary else (MM_PER_M, "mm")
+                raise CompensationError(
+                    int(lines[i]), f"compensated {axis.name} = {compensated[i, k] * scale:.6g} "
+                    f"{unit} leaves the axis limits",
+                    f"{axis.name} in [{axis.lower * scale:g}, {axis.upper * scale:g}] {unit}")
+        out = self.program_of(machine, compensated)
+        if not np.all(np.isfinite(out)):
+            i = int(np.flatnonzero(~np.all(np.isfinite(out), axis=1))[0])
+            raise CompensationError(int(lines[i]), "the compensated program value is not finite")
+        return result, out
+
+
+@dataclass
+class _Report:
+    """Per-point report arrays, kept only when a report file is asked for."""
+
+    lines: list[np.ndarray] = field(default_factory=list)
+    inserted: list[np.ndarray] = field(default_factory=list)
+    nominal: list[np.ndarray] = field(default_factory=list)
+    compensated: list[np.ndarray] = field(default_factory=list)
+    program_nominal: list[np.ndarray] = field(default_factory=list)
+    program_compensated: list[np.ndarray] = field(default_factory=list)
+    before: list[np.ndarray] = field(default_factory=list)
+    after: list[np.ndarray] = field(default_factory=list)
+    iterations: list[np.ndarray] = field(default_factory=list)
+
+
+class _KnownAxes:
+    """Which axes the program has commanded so far.
+
+    Before every axis has been commanded once, the machine's pose is unknown (the reader starts
+    from zeros), so such blocks are written unchanged and reported, never compensated: adding
+    axis words the program never wrote could send an axis somewhere it never was.
+    """
+
+    def __init__(self, axes: Sequence[str], reader: ProgramReader) -> None:
+        self.missing = set(axes)
+        self.reader = reader
+
+    def known(self, block: Block) -> bool:
+        """Update with a MOTION block; True if its pose is fully known."""
+        if self.missing:
+            text, _ = split_line_ending(block.raw)
+            lexed = lex_line(text, dialect=self.reader.dialect, file=self.reader.file,
+                             line=block.line)
+            self.missing.difference_update(lexed.letters)
+        return not self.missing
+
+
+def _chunks(blocks: Iterator[Block], size: int) -> Iterator[list[Block]]:
+    chunk: list[Block] = []
+    for block in blocks:
+        chunk.append(block)
+        if len(chunk) >= size:
+            yield chunk
+            chunk = []
+    if chunk:
+        yield chunk
+
+
+@dataclass
+class _ChunkInput:
+    """The motion blocks of one chunk as arrays (what a worker process needs).
+
+    Attributes:
+        lines: Source line per motion block, (B,).
+        rapid: Whether the block is G0, (B,).
+        feeds: F per block, NaN if none, (B,).
+        inverse_time: Whether the block is under G93, (B,).
+        tools: Tool length per block [mm], NaN for the machine's default, (B,).
+        starts: Segment starts [mm, deg], (S, n).
+        ends: Segment ends [mm, deg], (S, n).
+        segment_block: Block index of each segment, (S,).
+    """
+
+    lines: np.ndarray
+    rapid: np.ndarray
+    feeds: np.ndarray
+    inverse_time: np.ndarray
+    tools: np.ndarray
+    starts: np.ndarray
+    ends: np.ndarray
+    segment_block: np.ndarray
+
+
+@dataclass
+class _ChunkOutput:
+    """Compensated points of one chunk, in output order.
+
+    Attributes:
+        program: Compensated program values [mm, deg], (M, n).
+        point_block: Motion-block index of each point, (M,).
+        inserted: Whether the point is an inserted one, (M,).
+        feeds: F to write per point, NaN for none, (M,).
+        nominal_program: The original (interpolated) program values [mm, deg], (M, n).
+        nominal: Original axis commands [m, rad], (M, n).
+        compensated: Compensated axis commands [m, rad], (M, n).
+        before: Twist before [m, rad], (M, 6).
+        after: Twist after [m, rad], (M, 6).
+        iterations: Updates per point, (M,).
+        unconverged: Points not converged.
+    """
+
+    program: np.ndarray
+    point_block: np.ndarray
+    inserted: np.ndarray
+    feeds: np.ndarray
+    nominal_program: np.ndarray
+    nominal: np.ndarray
+    compensated: np.ndarray
+    before: np.ndarray
+    after: np.ndarray
+    iterations: np.ndarray
+    unconverged: int
+
+
+def _chunk_input(motion_blocks: Sequence[Block], options: EphemeralOptions, n_axes: int
+                 ) -> _ChunkInput:
+    starts, ends, segment_block = [], [], []
+    for index, block in enumerate(motion_blocks):
+        points = block.points
+        previous = block.start
+        for point in points:
+            starts.append(previous)
+            ends.append(point)
+            segment_block.append(index)
+            previous = point
+    tools = [_tool_length(b, options) for b in motion_blocks]
+    return _ChunkInput(
+        lines=np.array([b.line for b in motion_blocks]),
+        rapid=np.array([b.motion == 0 for b in motion_blocks]),
+        feeds=np.array([np.nan if b.feed is None else b.feed for b in motion_blocks]),
+        inverse_time=np.array([b.feed_mode is FeedMode.INVERSE_TIME for b in motion_blocks]),
+        tools=np.array([np.nan if t is None else t for t in tools], dtype=float),
+        starts=np.array(starts, dtype=float).reshape(-1, n_axes),
+        ends=np.array(ends, dtype=float).reshape(-1, n_axes),
+        segment_block=np.array(segment_block, dtype=int),
+    )
+
+
+def _split(compensator: _Compensator, data: _ChunkInput
+           ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Points to compensate: (program (M, n), point_block (M,), inserted (M,), feeds (M,))."""
+    options = compensator.options
+    lengths = np.zeros(len(data.ends))
+    tools = data.tools[data.segment_block]
+    for tool in np.unique(tools):
+        mask = (np.isnan(tools) if np.isnan(tool) else tools == tool)
+        machine = compensator.machines.get(None if np.isnan(tool) else float(tool))
+        lengths[mask] = compensator.path_lengths(machine, data.starts[mask], data.ends[mask])
+    feed_move = ~data.rapid[data.segment_block]
+    if options.max_segment > 0:
+        parts = np.where(feed_move, np.maximum(1, np.ceil(lengths / options.max_segment - 1e-9)),
+                         1).astype(int)
+    else:
+        parts = np.ones(len(lengths), dtype=int)
+    total = len(data.ends) if np.all(parts == 1) else int(np.sum(parts))
+    if total == len(data.ends):
+        program = data.ends.copy()
+        point_segment = np.arange(len(data.ends))
+        fraction_of_segment = np.ones(len(data.ends))
+    else:
+        point_segment = np.repeat(np.arange(len(data.ends)), parts)
+        first = np.cumsum(parts) - parts
+        step = np.arange(total) - first[point_segment] + 1
+        fraction_of_segment = step / parts[point_segment]
+        s, e = data.starts[point_segment], data.ends[point_segment]
+        program = s + fraction_of_segment[:, None] * (e - s)
+        program[fraction_of_segment == 1.0] = e[fraction_of_segment == 1.0]
+    point_block = data.segment_block[point_segment]
+    inserted = np.ones(total, dtype=bool)
+    last_of_block = np.r_[point_block[1:] != point_block[:-1], True]
+    inserted[last_of_block] = False
+    # Feeds: G93 blocks get F / (fraction of the block's path); others the block's F on
+    # inserted lines only.
+    feeds = np.full(total, np.nan)
+    block_feed = data.feeds[point_block]
+    split_block = np.zeros(len(data.lines), dtype=bool)
+    split_block[point_block[inserted]] = True
+    in_split = split_block[point_block]
+    g93 = data.inverse_time[point_block] & in_split & ~np.isnan(block_feed)
+    if np.any(g93):
+        block_length = np.bincount(data.segment_block, weights=lengths,
+                                   minlength=len(data.lines))
+        part_length = (lengths / parts)[point_segment]
+        count = np.bincount(point_block, minlength=len(data.lines))[point_block]
+        share = np.where(block_length[point_block] > 0,
+                         part_length / np.where(block_length[point_block] > 0,
+                                                block_length[point_block], 1.0),
+                         1.0 / count)
+        feeds[g93] = block_feed[g93] / share[g93]
+    other = ~data.inverse_time[point_block] & inserted & ~np.isnan(block_feed)
+    feeds[other] = block_feed[other]
+    return program, point_block, inserted, feeds
+
+
+def _compensate_chunk(compensator: _Compensator, data: _ChunkInput) -> _ChunkOutput:
+    """Split, compensate and check the points of one chunk (runs in a worker process)."""
+    program, point_block, inserted, feeds = _split(compensator, data)
+    n = len(program)
+    out = _ChunkOutput(
+        program=np.empty_like(program), point_block=point_block, inserted=inserted,
+        feeds=feeds, nominal_program=program, nominal=np.empty_like(program),
+        compensated=np.empty_like(program), before=np.empty((n, 6)), after=np.empty((n, 6)),
+        iterations=np.empty(n, dtype=int), unconverged=0)
+    tools = data.tools[point_block]
+    lines = data.lines[point_block]
+    for tool in np.unique(tools):
+        mask = np.isnan(tools) if np.isnan(tool) else tools == tool
+        machine = compensator.machines.get(None if np.isnan(tool) else float(tool))
+        result, compensated_program = compensator.run(machine, program[mask], lines[mask])
+        out.program[mask] = compensated_program
+        out.nominal[mask] = result.nominal
+        out.compensated[mask] = result.compensated
+        out.before[mask] = result.before
+        out.after[mask] = result.after
+        out.iterations[mask] = result.iterations
+        out.unconverged += int(np.count_nonzero(~result.converged))
+    return out
+
+
+def _write_chunk(chunk: Sequence[Block], result: _ChunkOutput | None, writer: ProgramWriter,
+                 summary: EphemeralSummary, report: _Report | None,
+                 compensator: _Compensator, unknown: frozenset[int] = frozenset()) -> None:
+    """Write one chunk in source order and account for it.
+
+    ``unknown`` holds the lines of motion blocks whose pose is not known yet; they are written
+    unchanged.
+    """
+    bounds = (np.searchsorted(result.point_block, np.arange(result.point_block[-1] + 2))
+              if result is not None and len(result.point_block) else None)
+    index = 0
+    for block in chunk:
+        summary.blocks += 1
+        if block.kind is BlockKind.MOTION and block.line in unknown:
+            writer.motion(block, block.points)
+            summary.motion_blocks += 1
+            summary.passthrough.append(
+                (block.line, "not compensated: the position of an axis the program has not "
+                 "commanded yet is unknown"))
+        elif block.kind is BlockKind.MOTION:
+            lo, hi = int(bounds[index]), int(bounds[index + 1])
+            feeds = result.feeds[lo:hi]
+            writer.motion(block, result.program[lo:hi].tolist(),
+                          feeds=[None if math.isnan(f) else float(f) for f in feeds]
+                          if not np.all(np.isnan(feeds)) else None,
+                          inserted=result.inserted[lo:hi].tolist())
+            index += 1
+        else:
+            writer.copy(block)
+            if block.kind is BlockKind.UNKNOWN:
+                summary.passthrough.append((block.line, block.reason or "unsupported"))
+    if result is None or not len(result.program):
+        return
+    summary.motion_blocks += index
+    summary.points += len(result.program)
+    summary.inserted += int(np.count_nonzero(result.inserted))
+    summary.unconverged += result.unconverged
+    norms = (np.linalg.norm(result.before[:, :3], axis=1), np.linalg.norm(result.before[:, 3:],
+             axis=1), np.linalg.norm(result.after[:, :3], axis=1),
+             np.linalg.norm(result.after[:, 3:], axis=1))
+    summary.max_before_length = max(summary.max_before_length, float(norms[0].max()))
+    summary.max_before_angle = max(summary.max_before_angle, float(norms[1].max()))
+    summary.max_after_length = max(summary.max_after_length, float(norms[2].max()))
+    summary.max_after_angle = max(summary.max_after_angle, float(norms[3].max()))
+    summary.max_iterations = max(summary.max_iterations, int(result.iterations.max()))
+    summary.mean_iterations += float(result.iterations.sum())
+    if report is not None:
+        rotary = compensator.rotary
+        motion_lines = np.array([b.line for b in chunk
+                                 if b.kind is BlockKind.MOTION and b.line not in unknown])
+        report.lines.append(motion_lines[result.point_block])
+        report.inserted.append(result.inserted)
+        report.nominal.append(_si_to_program(result.nominal, rotary))
+        report.compensated.append(_si_to_program(result.compensated, rotary))
+        report.program_nominal.append(result.nominal_program)
+        report.program_compensated.append(result.program)
+        report.before.append(result.before)
+        report.after.append(result.after)
+        report.iterations.append(result.iterations)
+
+
+class _ByteCounter:
+    """Iterates over a text file's lines, counting characters for a progress bar."""
+
+    def __init__(self, stream: IO[str], progress: Callable[[int], object] | None) -> None:
+        self.stream = stream
+        self.progress = progress
+
+    def __iter__(self) -> Iterator[str]:
+        pending = 0
+        for line in self.stream:
+            pending += len(line)
+            if self.progress is not None and pending > 65536:
+                self.progress(pending)
+                pending = 0
+            yield line
+        if self.progress is not None and pending:
+            self.progress(pending)
+
+
+def _progress_bar(source: Path, enabled: bool):
+    """A tqdm bar on stderr for programs of more than a few thousand blocks, else None."""
+    size = source.stat().st_size
+    if not enabled or size < 150_000:
+        return None
+    from tqdm import tqdm
+
+    return tqdm(total=size, unit="B", unit_scale=True, desc=f"compensating {source.name}",
+                leave=False)
+
+
+_WORKER: _Compensator | None = None
+
+
+def _start_worker(name: str, link_errors: dict, error_motions: dict, source: str | None,
+                  options: EphemeralOptions) -> None:
+    """Process-pool initializer: build the machines once per worker."""
+    global _WORKER
+    errors = ErrorSet(link_errors=link_errors, error_motions=error_motions, source=source)
+    _WORKER = _Compensator(MachineSet(name, errors), options)
+
+
+def _run_worker(data: _ChunkInput) -> _ChunkOutput:
+    if _WORKER is None:  # pragma: no cover - the initializer always runs first
+        raise RuntimeError("worker not initialised")
+    return _compensate_chunk(_WORKER, data)
+
+
+def _jobs(options: EphemeralOptions, source: Path) -> int:
+    if options.jobs > 0:
+        return options.jobs if options.jobs > 1 else 0
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    return (cores or 1) if source.stat().st_size > 2_000_000 and (cores or 1) > 1 else 0
+
+
+def compensate_program(
+    machines: MachineSet,
+    source: str | os.PathLike[str],
+    output: str | os.PathLike[str],
+    options: EphemeralOptions | None = None,
+    *,
+    report: str | os.PathLike[str] | None = None,
+    progress: bool = True,
+) -> EphemeralSummary:
+    """Write the compensated ("ephemeral") version of a G-code program.
+
+    Args:
+        machines: The machine and error set (:class:`MachineSet`).
+        source: Input program; never modified.
+        output: Output program; written to a temporary file in the same directory and renamed
+            only when complete.
+        options: Splitting, program frame, safety limits, reader and writer options.
+        report: Optional JSON report file (per-point values; written atomically too).
+        progress: Show a progress bar on stderr for large programs.
+
+    Returns:
+        The summary.
+
+    Raises:
+        GcodeError: For a block that cannot be read (or is unsupported without passthrough).
+        CompensationError: For a NaN, an axis leaving its limits, or a correction above the
+            maximum; nothing is written then.
+    """
+    options = options or EphemeralOptions()
+    source, output = Path(source), Path(output)
+    if not source.is_file():
+        raise GcodeError(str(source), 0, "", "no such program file")
+    if output.exists() and output.resolve() == source.resolve():
+        raise GcodeError(str(source), 0, "", "the output would overwrite the input; "
+                         "give another -o")
+    started = time.perf_counter()
+    compensator = _Compensator(machines, options)
+    reader_options = options.reader
+    if options.program_frame is ProgramFrame.TCP and not reader_options.allow_tcp:
+        reader_options = _replace(reader_options, allow_tcp=True)
+    summary = EphemeralSummary(str(source), str(output))
+    rep = _Report() if report is not None else None
+    bar = _progress_bar(source, progress)
+    output.parent.mkdir(parents=True, exist_ok=True)
+    handle = tempfile.NamedTemporaryFile(
+        "w", dir=output.parent, prefix=f".{output.name}.", suffix=".tmp", delete=False,
+        newline="", encoding="utf-8")
+    try:
+        with handle, open(source, encoding="utf-8", errors="surrogateescape",
+                          newline="") as stream:
+            reader = ProgramReader(_ByteCounter(stream, bar.update if bar else None),
+                                   axes=compensator.axis_names, file=str(source),
+                                   options=reader_options)
+            writer = ProgramWriter(handle, axes=compensator.axis_names,
+                                   rotary=[bool(r) for r in compensator.rotary],
+                                   options=options.writer)
+            n_axes = len(compensator.axis_names)
+            jobs = _jobs(options, source)
+            chunks = _chunks(reader.blocks(), options.chunk_blocks)
+            known = _KnownAxes(compensator.axis_names, reader)
+            if jobs == 0:
+                for chunk in chunks:
+                    motion, unknown = _split_known(chunk, known)
+                    result = (_compensate_chunk(compensator,
+                                                _chunk_input(motion, options, n_axes))
+                              if motion else None)
+                    _write_chunk(chunk, result, writer, summary, rep, compensator, unknown)
+            else:
+                _pipelined(chunks, known, jobs, machines, options, compensator, writer, summary,
+                           rep)
+        if summary.points:
+            summary.mean_iterations /= summary.points
+        summary.seconds = time.perf_counter() - started
+        if rep is not None and report is not None:
+            _write_report(Path(report), rep, summary, compensator)
+        os.replace(handle.name, output)
+    except BaseException:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(handle.name)
+        raise
+    finally:
+        if bar is not None:
+            bar.close()
+    return summary
+
+
+def _split_known(chunk: Sequence[Block], known: _KnownAxes
+                 ) -> tuple[list[Block], frozenset[int]]:
+    """Motion blocks to compensate, and the lines of those whose pose is not known yet."""
+    motion, unknown = [], []
+    for block in chunk:
+        if block.kind is BlockKind.MOTION:
+            if known.known(block):
+                motion.append(block)
+            else:
+                unknown.append(block.line)
+    return motion, frozenset(unknown)
+
+
+def _pipelined(chunks: Iterator[list[Block]], known: _KnownAxes, jobs: int,
+               machines: MachineSet,
+               options: EphemeralOptions, compensator: _Compensator, writer: ProgramWriter,
+               summary: EphemeralSummary, report: _Report | None) -> None:
+    """Compensate chunks in worker processes while this process reads and writes, in order."""
+    from collections import deque
+    from concurrent.futures import ProcessPoolExecutor
+
+    errors = machines.errors
+    n_axes = len(compensator.axis_names)
+    with ProcessPoolExecutor(
+            max_workers=jobs, initializer=_start_worker,
+            initargs=(str(machines.name), dict(errors.link_errors), dict(errors.error_motions),
+                      errors.source, options)) as pool:
+        pending: deque = deque()
+        for chunk in chunks:
+            motion, unknown = _split_known(chunk, known)
+            future = (pool.submit(_run_worker, _chunk_input(motion, options, n_axes))
+                      if motion else None)
+            pending.append((chunk, future, unknown))
+            while len(pending) > jobs + 1 or (pending and pending[0][1] is not None
+                                                and pending[0][1].done()):
+                head, head_future, head_unknown = pending.popleft()
+                _write_chunk(head, head_future.result() if head_future else None, writer,
+                             summary, report, compensator, head_unknown)
+        while pending:
+            head, head_future, head_unknown = pending.popleft()
+            _write_chunk(head, head_future.result() if head_future else None, writer, summary,
+                         report, compensator, head_unknown)
+
+
+def _replace(options: ReaderOptions, **changes) -> ReaderOptions:
+    from dataclasses import replace
+
+    return replace(options, **changes)
+
+
+def _write_report(path: Path, rep: _Report, summary: EphemeralSummary,
+                  compensator: _Compensator) -> None:
+    """The JSON report (SPEC: units µm/µrad, axes in mm and degrees)."""
+    names = compensator.axis_names
+    scale = np.array([UM_PER_M] * 3 + [URAD_PER_RAD] * 3)
+    tcp = compensator.options.program_frame is ProgramFrame.TCP
+    points = []
+    if rep.lines:
+        lines = np.concatenate(rep.lines)
+        inserted = np.concatenate(rep.inserted)
+        nominal = np.concatenate(rep.nominal)
+        compensated = np.concatenate(rep.compensated)
+        before = np.concatenate(rep.before) * scale
+        after = np.concatenate(rep.after) * scale
+        iterations = np.concatenate(rep.iterations)
+        program_nominal = np.concatenate(rep.program_nominal)
+        program_compensated = np.concatenate(rep.program_compensated)
+        for i in range(len(lines)):
+            point = {
+                "line": int(lines[i]), "inserted": bool(inserted[i]),
+                "nominal": dict(zip(names, map(float, nominal[i]), strict=True)),
+                "compensated": dict(zip(names, map(float, compensated[i]), strict=True)),
+                "before": dict(zip(TWIST_NAMES, map(float, before[i]), strict=True)),
+                "after": dict(zip(TWIST_NAMES, map(float, after[i]), strict=True)),
+                "iterations": int(iterations[i]),
+            }
+            if tcp:
+                point["program_nominal"] = dict(zip(names, map(float, program_nominal[i]),
+                                                    strict=True))
+                point["program_compensated"] = dict(
+                    zip(names, map(float, program_compensated[i]), strict=True))
+            points.append(point)
+    document = {"units": {"length": "um", "angle": "urad", "axes": "mm, deg"},
+                "program_frame": compensator.options.program_frame.value,
+                "summary": summary.as_dict(), "points": points}
+    write_json_atomically(path, document)
+
+
+def write_json_atomically(path: Path, document: object) -> None:
+    """Write JSON to a temporary file in the same directory, then rename it into place."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    handle = tempfile.NamedTemporaryFile("w", dir=path.parent, prefix=f".{path.name}.",
+                                         suffix=".tmp", delete=False, encoding="utf-8")
+    try:
+        with handle:
+            json.dump(document, handle, indent=1, allow_nan=False)
+        os.replace(handle.name, path)
+    except BaseException:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(handle.name)
+        raise
+
+
+__all__ = [
+    "EphemeralOptions",
+    "EphemeralSummary",
+    "MachineSet",
+    "ProgramFrame",
+    "compensate_program",
+    "write_json_atomically",
+]

@@ -1,0 +1,195 @@
+"""YAML plumbing for error files: a safe loader that reports duplicate keys and remembers lines.
+
+The loader differs from :class:`yaml.SafeLoader` in three ways:
+
+* a mapping that repeats a key is an error (PyYAML silently keeps the last value);
+* mappings and sequences are returned as :class:`LinedDict` / :class:`LinedList`, which remember
+  the 1-based source line of the container and of each mapping key, for error messages;
+* floats in exponent notation without a dot or without an exponent sign (``1e-5``, ``2.5e3``) are
+  floats, as in YAML 1.2 (YAML 1.1 reads them as strings);
+* finite decimal floats are :class:`ExactFloat`, which keep the exact rational value of their
+  text (``0.1`` is 1/10, not the nearest double), so that unit conversion rounds only once.
+
+The dumper writes :class:`decimal.Decimal` values as plain floats with all their digits.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import re
+from collections.abc import Iterator
+from decimal import Decimal, InvalidOperation
+from typing import Any
+
+import yaml
+
+# YAML 1.2 floats in exponent notation that YAML 1.1 (PyYAML) reads as strings: 1e-5, 2.5e3.
+_FLOAT_12 = r"^[-+]?(?:[0-9][0-9_]*(?:\.[0-9_]*)?|\.[0-9_]+)[eE][-+]?[0-9]+$"
+_MERGE_TAG = "tag:yaml.org,2002:merge"
+
+
+class LinedDict(dict):
+    """A dict from YAML that knows its source lines.
+
+    Attributes:
+        line: 1-based line of the mapping.
+        lines: Key → 1-based line of the key.
+    """
+
+    line: int
+    lines: dict[Any, int]
+
+
+class LinedList(list):
+    """A list from YAML that knows its 1-based source line (attribute ``line``)."""
+
+    line: int
+
+
+class ExactFloat(float):
+    """A float read from YAML that remembers the exact value of its decimal text.
+
+    Attributes:
+        ratio: ``(numerator, denominator)`` of the text's exact value, e.g. ``(1, 10)`` for 0.1.
+    """
+
+    ratio: tuple[int, int]
+
+
+def _construct_float(loader: yaml.SafeLoader, node: yaml.Node) -> float:
+    value = loader.construct_yaml_float(node)
+    text = str(loader.construct_scalar(node)).replace("_", "")
+    if not math.isfinite(value) or ":" in text:
+        return value
+    try:
+        ratio = Decimal(text).as_integer_ratio()
+    except (InvalidOperation, ValueError, OverflowError):
+        return value
+    exact = ExactFloat(value)
+    exact.ratio = ratio
+    return exact
+
+
+def _construct_map(loader: yaml.SafeLoader, node: yaml.Node) -> Iterator[LinedDict]:
+    data = LinedDict()
+    data.line = node.start_mark.line + 1
+    data.lines = {}
+    yield data
+    if not isinstance(node, yaml.MappingNode):
+        raise yaml.constructor.ConstructorError(
+            None, None, f"expected a mapping node, but found {node.id}", node.start_mark
+        )
+    own = sum(1 for key_node, _ in node.value if key_node.tag != _MERGE_TAG)
+    loader.flatten_mapping(node)
+    merged = len(node.value) - own
+    seen: set[Any] = set()
+    for index, (key_node, value_node) in enumerate(node.value):
+        key = loader.construct_object(key_node, deep=False)
+        try:
+            hash(key)
+        except TypeError:
+            raise yaml.constructor.ConstructorError(
+                "while constructing a mapping", node.start_mark,
+                "found unhashable key", key_node.start_mark,
+            ) from None
+        if index >= merged:
+            if key in seen:
+                raise yaml.constructor.ConstructorError(
+                    "while constructing a mapping", node.start_mark,
+                    f"found duplicate key {key!r}", key_node.start_mark,
+                )
+            seen.add(key)
+        data[key] = loader.construct_object(value_node, deep=False)
+        data.lines[key] = key_node.start_mark.line + 1
+
+
+def _construct_seq(loader: yaml.SafeLoader, node: yaml.Node) -> Iterator[LinedList]:
+    data = LinedList()
+    data.line = node.start_mark.line + 1
+    yield data
+    data.extend(loader.construct_sequence(node))
+
+
+@functools.cache
+def loader_class() -> type[yaml.SafeLoader]:
+    """The loader class (built on first use, so that importing does no work)."""
+
+    class ErrorFileLoader(getattr(yaml, "CSafeLoader", yaml.SafeLoader)):  # libyaml if present
+        """Safe loader for error files."""
+
+    ErrorFileLoader.add_implicit_resolver(
+        "tag:yaml.org,2002:float", re.compile(_FLOAT_12), list("-+0123456789.")
+    )
+    ErrorFileLoader.add_constructor("tag:yaml.org,2002:float", _construct_float)
+    ErrorFileLoader.add_constructor("tag:yaml.org,2002:map", _construct_map)
+    ErrorFileLoader.add_constructor("tag:yaml.org,2002:seq", _construct_seq)
+    return ErrorFileLoader
+
+
+class FlowList(list):
+    """A list written in flow style (``[a, b, c]``) by :func:`dump`."""
+
+
+class FlowDict(dict):
+    """A dict written in flow style (``{a: 1}``) by :func:`dump`."""
+
+
+@functools.cache
+def _dumper_class() -> type[yaml.SafeDumper]:
+    class ErrorFileDumper(getattr(yaml, "CSafeDumper", yaml.SafeDumper)):  # libyaml if present
+        """Safe dumper writing FlowList / FlowDict in flow style."""
+
+    def flow_list(dumper: yaml.SafeDumper, data: FlowList) -> yaml.Node:
+        return dumper.represent_sequence("tag:yaml.org,2002:seq", data, flow_style=True)
+
+    def flow_dict(dumper: yaml.SafeDumper, data: FlowDict) -> yaml.Node:
+        return dumper.represent_mapping("tag:yaml.org,2002:map", data, flow_style=True)
+
+    def decimal(dumper: yaml.SafeDumper, data: Decimal) -> yaml.Node:
+        mantissa, _, exponent = f"{data:e}".partition("e")
+        if "." not in mantissa:
+            mantissa += ".0"
+        sign, digits = (exponent[0], exponent[1:]) if exponent[0] in "+-" else ("+", exponent)
+        text = f"{mantissa}e{sign}{digits.zfill(2)}"
+        return dumper.represent_scalar("tag:yaml.org,2002:float", text)
+
+    ErrorFileDumper.add_representer(Decimal, decimal)
+    ErrorFileDumper.add_representer(FlowList, flow_list)
+    ErrorFileDumper.add_representer(FlowDict, flow_dict)
+    return ErrorFileDumper
+
+
+def load(text: str) -> Any:
+    """Parse one YAML document with the error-file loader.
+
+    Args:
+        text: The YAML text.
+
+    Returns:
+        The document (``None`` if empty).
+
+    Raises:
+        yaml.YAMLError: If the text is not valid YAML, repeats a key, or holds several documents.
+    """
+    # loader_class() derives from yaml.SafeLoader: no arbitrary object construction.
+    return yaml.load(text, Loader=loader_class())
+
+
+def dump(data: Any) -> str:
+    """Write a document of dicts, lists, FlowList, FlowDict, str, numbers and Decimal as YAML.
+
+    Args:
+        data: The document.
+
+    Returns:
+        The YAML text.
+    """
+    return yaml.dump(
+        data,
+        Dumper=_dumper_class(),
+        sort_keys=False,
+        default_flow_style=False,
+        allow_unicode=True,
+        width=100,
+    )

@@ -1,0 +1,235 @@
+"""Arc linearisation: G2/G3 → chords within a chord (sagitta) tolerance.
+
+Conventions (RS-274 / ISO 6983). The arc plane is given by two axis indices ``(a, b)`` in
+right-handed order (``a × b`` = the plane normal: XY for G17, ZX for G18, YZ for G19, see
+:class:`~machtool.gcode.Plane`). G3 turns from ``a`` towards ``b`` (counter-clockwise seen from
+the positive end of the normal), G2 the other way. So in G18 (normal +Y, pair Z→X), G2 turns from
+X towards Z: seen from +Y, with Z to the right and X up, clockwise.
+
+All other axes (the helix axis along the normal, rotary axes) move linearly with the swept angle.
+
+Radius tolerance: the distances from the centre to the start and to the end may differ by rounding
+in the program; the arc is then a spiral whose radius changes linearly with the angle (as LinuxCNC
+and most controls do). They may differ by at most ``max(radius_tolerance, relative_tolerance *
+radius)`` (defaults 0.002 mm and 1e-4, the larger of the two applies), otherwise the block is a
+:class:`~machtool.exceptions.GcodeError`. The same tolerance lets an R-form chord exceed ``2 |R|``
+(read as a half circle).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+from machtool.exceptions import GcodeError
+
+__all__ = [
+    "DEFAULT_RADIUS_TOLERANCE",
+    "DEFAULT_RELATIVE_RADIUS_TOLERANCE",
+    "MAX_ARC_SEGMENTS",
+    "arc_centre_from_radius",
+    "linearise_arc",
+    "segments_for_tolerance",
+]
+
+#: Default absolute tolerance on the start/end radius difference [mm].
+DEFAULT_RADIUS_TOLERANCE = 0.002
+#: Default relative tolerance on the start/end radius difference [-].
+DEFAULT_RELATIVE_RADIUS_TOLERANCE = 1e-4
+#: Most chords one arc may be cut into (guards against absurd tolerances).
+MAX_ARC_SEGMENTS = 100_000
+#: Start and end closer than this in the plane [mm] make an I J K arc a full circle.
+FULL_CIRCLE_DISTANCE = 1e-7
+
+_TAU = 2.0 * math.pi
+
+
+def segments_for_tolerance(radius: float, sweep: float, tolerance: float) -> int:
+    """Number of equal chords whose sagitta stays within a tolerance.
+
+    Args:
+        radius: Arc radius [mm].
+        sweep: Swept angle, either sign [rad].
+        tolerance: Largest sagitta (distance between chord and arc) [mm].
+
+    Returns:
+        The number of chords (at least 1).
+    """
+    if tolerance >= radius:
+        step = math.pi
+    else:
+        step = min(math.pi, 2.0 * math.acos(1.0 - tolerance / radius))
+    return max(1, math.ceil(abs(sweep) / step - 1e-9))
+
+
+def arc_centre_from_radius(
+    start: tuple[float, float],
+    end: tuple[float, float],
+    radius: float,
+    clockwise: bool,
+    *,
+    radius_tolerance: float = DEFAULT_RADIUS_TOLERANCE,
+    relative_tolerance: float = DEFAULT_RELATIVE_RADIUS_TOLERANCE,
+    file: str = "<arc>",
+    line: int = 0,
+    text: str = "",
+) -> tuple[float, float]:
+    """Centre of an R-form arc in its plane.
+
+    ``R > 0`` selects the short arc (at most half a turn), ``R < 0`` the long one.
+
+    Args:
+        start: Start point in the plane ``(a, b)`` [mm].
+        end: End point in the plane ``(a, b)`` [mm].
+        radius: The R word [mm], negative for the long arc.
+        clockwise: G2 (True) or G3 (False).
+        radius_tolerance: How much half the chord may exceed ``|R|`` [mm].
+        relative_tolerance: The same, relative to ``|R|``.
+        file: File name for error messages.
+        line: Line number for error messages.
+        text: Source line for error messages.
+
+    Returns:
+        The centre ``(a, b)`` [mm].
+
+    Raises:
+        GcodeError: ``R`` is zero or not finite, start = end (undefined full circle), or the
+            chord is longer than the diameter beyond the tolerance.
+    """
+    if not math.isfinite(radius) or radius == 0.0:
+        raise GcodeError(file, line, text, f"arc radius R must be non-zero (got {radius!r})")
+    da = end[0] - start[0]
+    db = end[1] - start[1]
+    chord = math.hypot(da, db)
+    if chord < FULL_CIRCLE_DISTANCE:
+        raise GcodeError(
+            file, line, text, "R-form arc with start = end: a full circle needs I J K, not R"
+        )
+    r = abs(radius)
+    half = 0.5 * chord
+    if half > r:
+        if half - r > max(radius_tolerance, relative_tolerance * r):
+            raise GcodeError(
+                file,
+                line,
+                text,
+                f"arc radius R {r:.6g} mm is smaller than half the chord ({half:.6g} mm)",
+            )
+        h = 0.0
+    else:
+        h = math.sqrt(r * r - half * half)
+    # Unit normal to the left of the chord direction.
+    na = -db / chord
+    nb = da / chord
+    side = 1.0 if (not clockwise) == (radius > 0.0) else -1.0
+    return (start[0] + 0.5 * da + side * h * na, start[1] + 0.5 * db + side * h * nb)
+
+
+def linearise_arc(
+    start: Sequence[float],
+    end: Sequence[float],
+    centre: tuple[float, float],
+    plane: tuple[int, int],
+    clockwise: bool,
+    tolerance: float,
+    *,
+    turns: int = 1,
+    radius_tolerance: float = DEFAULT_RADIUS_TOLERANCE,
+    relative_tolerance: float = DEFAULT_RELATIVE_RADIUS_TOLERANCE,
+    file: str = "<arc>",
+    line: int = 0,
+    text: str = "",
+) -> tuple[tuple[float, ...], ...]:
+    """Cut an arc (possibly helical, possibly with rotary axes) into chords.
+
+    The chords have equal swept angle; their number is the smallest that keeps every sagitta
+    within ``tolerance``. Every returned point lies on the arc (on the spiral when the start and
+    end radii differ within tolerance); the last point is ``end`` exactly. Start = end in the
+    plane is a full circle (times ``turns``).
+
+    Args:
+        start: Absolute axis values at the start [mm, deg].
+        end: Absolute axis values at the end [mm, deg].
+        centre: Arc centre in the plane ``(a, b)`` [mm].
+        plane: Indices ``(a, b)`` of the plane axes in ``start``/``end``, right-handed.
+        clockwise: G2 (True) or G3 (False).
+        tolerance: Largest chord sagitta [mm].
+        turns: Number of turns (LinuxCNC ``P``), at least 1.
+        radius_tolerance: Largest start/end radius difference [mm].
+        relative_tolerance: Largest start/end radius difference relative to the radius.
+        file: File name for error messages.
+        line: Line number for error messages.
+        text: Source line for error messages.
+
+    Returns:
+        The points after the start, end last [mm, deg].
+
+    Raises:
+        GcodeError: Zero radius, radii from start and end disagree, or too many chords.
+    """
+    ia, ib = plane
+    ca, cb = centre
+    sa = start[ia] - ca
+    sb = start[ib] - cb
+    ea = end[ia] - ca
+    eb = end[ib] - cb
+    rs = math.hypot(sa, sb)
+    re = math.hypot(ea, eb)
+    if not (math.isfinite(rs) and math.isfinite(re)):
+        raise GcodeError(file, line, text, "arc geometry is not finite")
+    if rs < FULL_CIRCLE_DISTANCE or re < FULL_CIRCLE_DISTANCE:
+        raise GcodeError(file, line, text, "arc radius is zero (centre at the start or end)")
+    r = max(rs, re)
+    allowed = max(radius_tolerance, relative_tolerance * r)
+    if abs(rs - re) > allowed:
+        raise GcodeError(
+            file,
+            line,
+            text,
+            f"arc radius from the start ({rs:.6g} mm) and from the end ({re:.6g} mm) differ by "
+            f"{abs(rs - re):.6g} mm (more than {allowed:.6g} mm)",
+        )
+    if turns < 1:
+        raise GcodeError(file, line, text, f"arc turns P must be at least 1 (got {turns})")
+    ts = math.atan2(sb, sa)
+    te = math.atan2(eb, ea)
+    full = math.hypot(end[ia] - start[ia], end[ib] - start[ib]) < FULL_CIRCLE_DISTANCE
+    if clockwise:
+        sweep = -_TAU if full else -((ts - te) % _TAU)
+        if sweep == 0.0:
+            sweep = -_TAU
+        sweep -= _TAU * (turns - 1)
+    else:
+        sweep = _TAU if full else (te - ts) % _TAU
+        if sweep == 0.0:
+            sweep = _TAU
+        sweep += _TAU * (turns - 1)
+    n = segments_for_tolerance(r, sweep, tolerance)
+    if n > MAX_ARC_SEGMENTS:
+        raise GcodeError(
+            file,
+            line,
+            text,
+            f"arc needs {n} chords at a tolerance of {tolerance:g} mm (at most "
+            f"{MAX_ARC_SEGMENTS}); use a larger arc tolerance",
+        )
+    end_t = tuple(float(v) for v in end)
+    if n == 1:
+        return (end_t,)
+    others = [j for j in range(len(start)) if j != ia and j != ib]
+    dr = re - rs
+    points: list[tuple[float, ...]] = []
+    cos = math.cos
+    sin = math.sin
+    for k in range(1, n):
+        t = k / n
+        th = ts + sweep * t
+        rr = rs + dr * t
+        p = list(start)
+        p[ia] = ca + rr * cos(th)
+        p[ib] = cb + rr * sin(th)
+        for j in others:
+            p[j] = start[j] + (end[j] - start[j]) * t
+        points.append(tuple(p))
+    points.append(end_t)
+    return tuple(points)

@@ -1,0 +1,245 @@
+"""Lexer: one source line → words, comments and separators.
+
+The lexer knows the syntax of a line, not what the words mean (that is :mod:`.reader`'s job). It
+splits a line (without its line ending) into
+
+- ``segs = [sep0, word1, sep1, …, wordN, sepN]``: the words (a letter, optional blanks, a number:
+  ``X12.5``, ``X  16.339``, ``x -5``) and the text between them (blanks, comments, ``;`` …), such
+  that ``"".join(segs)`` is the line exactly;
+- ``letters`` (upper case) and ``numbers`` (as written) of the words.
+
+Syntax accepted: upper or lower case; packed words (``G1X10.Y-5.``); blanks between the letter,
+the sign and the digits (``X  16.339``, ``X - 5``); numbers ``.5``, ``0.``, ``-0.0000``, ``+1.``;
+``( … )`` comments anywhere, several per line, glued to words, holding anything (brackets, ``#``,
+codes); ``;`` per dialect (see :mod:`.dialects`); ``%`` lines (also ``N890 %``); an ``O`` program
+number at the start of the line (``O78242``, ``O1011 (..);``, ``O7997A(..)``); leading control
+bytes, a BOM, U+00A0 and other control characters outside comments are ignored like blanks.
+``TRAORI`` and ``TRAFOOF`` are returned as keywords.
+
+Refused with :class:`~machtool.exceptions.UnsupportedBlockError` (valid G-code in some dialect,
+but not interpretable safely): ``#`` variables, ``[ … ]`` expressions, ``=``, macro statements
+(``IF``, ``GOTO``, ``WHILE`` …), LinuxCNC o-words (``o<sub> sub``, ``o100 while``), ``$`` words,
+block delete ``/``, code after a FANUC end-of-block ``;``, unknown multi-letter words.
+
+Refused with :class:`~machtool.exceptions.GcodeError` (unreadable): an unclosed ``(`` or a stray
+``)``, a letter without a number, a number without a letter, a stray ``%`` or an unexpected
+character.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+
+from machtool.exceptions import GcodeError, UnsupportedBlockError
+from machtool.gcode.dialects import Dialect
+
+__all__ = ["LexedLine", "lex_line", "split_line_ending"]
+
+#: Keywords (multi-letter words) with a meaning for machtool: Siemens TCP on / off.
+TCP_KEYWORDS = frozenset({"TRAORI", "TRAFOOF"})
+
+_MACRO_WORDS = frozenset(
+    {
+        "IF", "GOTO", "WHILE", "DO", "END", "THEN", "EQ", "NE", "GT", "GE", "LT", "LE", "AND",
+        "OR", "XOR", "MOD", "SIN", "COS", "TAN", "ASIN", "ACOS", "ATAN", "SQRT", "ABS", "ROUND",
+        "FIX", "FUP", "LN", "EXP", "BIN", "BCD", "POPEN", "PCLOS", "DPRNT", "BPRNT", "SETVN",
+        "EXISTS",
+    }
+)  # fmt: skip
+
+_OWORD_KEYWORDS = frozenset(
+    {
+        "sub", "endsub", "call", "do", "while", "endwhile", "if", "elseif", "else", "endif",
+        "break", "continue", "repeat", "endrepeat", "return",
+    }
+)  # fmt: skip
+
+_BLANK = " \t\x00\x01\x02\x03\x04\x05\x06\x07\x08\x0b\x0c\x0e\x0f\x10\x11\x12\x13\x14\x15\x16\x17\x18\x19\x1a\x1b\x1c\x1d\x1e\x1f\x7f\u00a0\ufeff"  # noqa: E501
+
+_TOKEN = re.compile(
+    r"(?P<blank>[ \t\x00-\x08\x0b-\x1f\x7f\u00a0\ufeff]+)"
+    r"|(?P<comment>\([^)]*\))"
+    r"|(?P<word>(?P<letter>[A-Za-z])[ \t]*(?P<number>[-+]?[ \t]*(?:\d+\.?\d*|\.\d+)))"
+    r"|(?P<run>[A-Za-z]+)"
+    r"|(?P<other>.)",
+    re.DOTALL,
+)
+_PAREN = re.compile(r"\([^)]*\)")
+_PROGRAM = re.compile(r"[ \t]*[Oo][ \t]*\d+(?P<suffix>[A-Za-z][A-Za-z0-9_]*)?")
+_OWORD_NAMED = re.compile(r"[ \t]*[Oo][ \t]*<")
+
+
+@dataclass(slots=True)
+class LexedLine:
+    """The words of one line.
+
+    Attributes:
+        segs: ``[sep0, word1, sep1, …, wordN, sepN]``; ``"".join(segs)`` is the line.
+        letters: Upper-case letter of each word.
+        numbers: Number text of each word as written (may hold blanks after the sign).
+        keywords: Recognised keywords (``TRAORI``, ``TRAFOOF``), upper case.
+        program: The line is a ``%`` line or an ``O`` program-number line (moves nothing).
+        eob: A FANUC end-of-block ``;`` was seen.
+    """
+
+    segs: list[str]
+    letters: list[str]
+    numbers: list[str]
+    keywords: list[str]
+    program: bool
+    eob: bool
+
+
+def split_line_ending(raw: str) -> tuple[str, str]:
+    """Split a source line into its text and its line ending (``"\\r\\n"``, ``"\\n"``, ``"\\r"``
+    or ``""``)."""
+    if raw.endswith("\r\n"):
+        return raw[:-2], "\r\n"
+    if raw.endswith("\n") or raw.endswith("\r"):
+        return raw[:-1], raw[-1]
+    return raw, ""
+
+
+def _only_comments(text: str, fanuc: bool) -> bool:
+    """Whether ``text`` holds nothing but blanks, ``( … )`` comments and ``;`` comments/EOBs."""
+    rest = _PAREN.sub("", text)
+    semi = rest.find(";")
+    if semi >= 0:
+        if not fanuc:
+            rest = rest[:semi]
+        else:
+            rest = rest.replace(";", "")
+    return not rest.strip(_BLANK)
+
+
+def lex_line(
+    text: str, *, dialect: Dialect = Dialect.ISO, file: str = "<string>", line: int = 0
+) -> LexedLine:
+    """Split one line into words and separators.
+
+    Args:
+        text: The line without its line ending.
+        dialect: What ``;`` means (:class:`~machtool.gcode.Dialect`); AUTO is read as ISO.
+        file: File name for error messages.
+        line: 1-based line number for error messages.
+
+    Returns:
+        The :class:`LexedLine`.
+
+    Raises:
+        UnsupportedBlockError: Macro, expression, o-word, ``$``, block delete, code after a FANUC
+            ``;``, unknown multi-letter word.
+        GcodeError: Unclosed comment, letter without number, number without letter, unexpected
+            character.
+    """
+    fanuc = dialect is Dialect.FANUC
+    segs: list[str] = []
+    letters: list[str] = []
+    numbers: list[str] = []
+    keywords: list[str] = []
+    program = False
+    eob = False
+
+    def unsupported(reason: str) -> UnsupportedBlockError:
+        return UnsupportedBlockError(file, line, text, reason)
+
+    def unreadable(reason: str) -> GcodeError:
+        return GcodeError(file, line, text, reason)
+
+    # Program number at the start of the line, or a LinuxCNC o-word.
+    start = 0
+    while start < len(text) and text[start] in _BLANK:
+        start += 1
+    if start < len(text) and text[start] in "Oo":
+        if _OWORD_NAMED.match(text, start):
+            raise unsupported("LinuxCNC o-word (subroutine or control flow) is not supported")
+        m = _PROGRAM.match(text, start)
+        if m is None:
+            raise unreadable("O word without a program number")
+        suffix = m.group("suffix")
+        if suffix is not None and suffix.lower() in _OWORD_KEYWORDS:
+            raise unsupported(f"LinuxCNC o-word {suffix!r} is not supported")
+        if not _only_comments(text[m.end() :], fanuc):
+            raise unsupported(
+                "O word followed by code (LinuxCNC o-word or program number with code) "
+                "is not supported"
+            )
+        eob = fanuc and ";" in text
+        return LexedLine([text], [], [], [], True, eob)
+
+    i = start
+    n = len(text)
+    sep_start = 0
+    match = _TOKEN.match
+    while i < n:
+        m = match(text, i)
+        kind = m.lastgroup
+        if kind == "word":
+            segs.append(text[sep_start:i])
+            segs.append(m.group("word"))
+            letters.append(m.group("letter").upper())
+            numbers.append(m.group("number"))
+            i = sep_start = m.end()
+            continue
+        if kind == "blank" or kind == "comment":
+            i = m.end()
+            continue
+        if kind == "run":
+            run = m.group("run")
+            up = run.upper()
+            if len(run) == 1:
+                after = text[m.end() :].lstrip(" \t+-")
+                if after[:1] in ("#", "["):
+                    raise unsupported(
+                        f"{up} word with a macro variable or expression is not supported"
+                    )
+                raise unreadable(f"letter {up} without a number")
+            if up in TCP_KEYWORDS:
+                keywords.append(up)
+                i = m.end()
+                continue
+            if up in _MACRO_WORDS:
+                raise unsupported(f"macro statement {up} is not supported")
+            raise unsupported(f"unknown word {run!r}")
+        c = m.group("other")
+        if c == ";":
+            if fanuc:
+                eob = True
+                if not _only_comments(text[i + 1 :], True):
+                    raise unsupported(
+                        "code after the end-of-block ';' (several blocks on one line) "
+                        "is not supported"
+                    )
+            break
+        if c == "(":
+            raise unreadable("comment '(' is not closed")
+        if c == ")":
+            raise unreadable("')' without '('")
+        if c == "%":
+            if any(letter != "N" for letter in letters) or not _only_comments(
+                text[i + 1 :], fanuc
+            ):
+                raise unreadable("'%' inside a block")
+            program = True
+            eob = fanuc and ";" in text[i:]
+            break
+        if c == "#":
+            raise unsupported("macro variable '#' (parametric programming) is not supported")
+        if c in "[]":
+            raise unsupported("expression in brackets is not supported")
+        if c == "=":
+            raise unsupported("assignment (macro programming) is not supported")
+        if c == "$":
+            raise unsupported("'$' word (system command or spindle selection) is not supported")
+        if c == "/":
+            if not letters:
+                raise unsupported("block delete '/' is not supported")
+            raise unsupported("'/' (arithmetic) is not supported")
+        if c in "0123456789.+-":
+            raise unreadable("number without a letter")
+        if c in "*<>&|!@?~^:'\"`{}\\,_":
+            raise unsupported(f"character {c!r} is not supported")
+        raise unreadable(f"unexpected character {c!r}")
+    segs.append(text[sep_start:])
+    return LexedLine(segs, letters, numbers, keywords, program, eob)

@@ -1,0 +1,786 @@
+"""ProgramWriter: write the (compensated) program, block by block, to a text stream.
+
+The writer rewrites as little as possible:
+
+- Blocks that move nothing are written back byte for byte (:meth:`ProgramWriter.copy`).
+- A motion block keeps its N number, comments, word order and spacing; only the numeric text of
+  axis words changes. A word whose new value, formatted, equals the original number keeps its
+  original text, so a program written with zero corrections is byte-identical to its source.
+  Axes the block omitted but whose output value changed are appended after its last axis word, in
+  machine order.
+- Intermediate points are written as new lines *before* the rewritten original line: explicit
+  ``G1``/``G0`` (the block's motion), the axis words that change, an optional F and the marker
+  comment. The first of them repeats the block's modal G words (G90/G91, G20/G21, G93/G94,
+  G54.., G43 H.., …) and idempotent S/T/D/M3/M4/M5/M7/M8/M9 words, so that the inserted moves run
+  in the same modes as the original move; a block with other M codes (M6, user M codes …) cannot
+  take inserted points (:class:`~machtool.exceptions.GcodeError`). M0/M1/M2/M30/M60 stay on the
+  original line (they run after its motion). A G53 block repeats G53 on every inserted line.
+- Arcs (G2/G3) are written as G1 chords; the last is the rewritten original line with G2/G3
+  replaced by G1 and I J K R (and P turns) removed. An arc whose points all format equal to the
+  source's is written back unchanged.
+- The writer tracks the modal motion and the F it has emitted against the source's, and inserts an
+  explicit motion G word (or F word) wherever the source relied on a modal value the output no
+  longer has (e.g. a modal arc continuation after a linearised arc, or a modal line after inserted
+  lines with another F).
+- Under G91 the increments are taken from the previously *written* (rounded) position, so rounding
+  never accumulates; under G20 values are converted back to inches.
+- Under G93 (inverse time), when intermediate points are written and no feeds are given, each
+  line's F is set so that its time is the block's time shared in proportion to the segment's
+  Euclidean length in axis space ([mm] and [deg] mixed): ``F_i = F · L / L_i``.
+
+Numbers are written with fixed decimals (4 for mm, 5 for inches, 5 for degrees by default),
+never in exponent notation, never as ``-0``; trailing zeros are stripped (optional) but at least
+one digit after the point is kept, or a trailing ``.`` when the replaced word was written that way
+(``90.``). A leading zero is dropped when the replaced word had none (``.75``). A NaN or infinite
+value raises :class:`~machtool.exceptions.GcodeError` naming the line: no NaN reaches a file.
+
+Open the output stream with ``newline=""`` so that the source line endings are kept.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Collection, Sequence
+from dataclasses import dataclass
+from typing import TextIO
+
+from machtool.exceptions import GcodeError
+from machtool.gcode.block import Block, BlockKind
+from machtool.gcode.modal import FeedMode
+from machtool.gcode.reader import AXIS_LETTERS, ROTARY_LETTERS
+
+__all__ = ["ProgramWriter", "WriterOptions", "format_number"]
+
+_MM_PER_INCH = 25.4
+_MOTION_G = frozenset({0.0, 1.0, 2.0, 3.0})
+_PREFIX_M = frozenset({3, 4, 5, 7, 8, 9})
+_AFTER_MOTION_M = frozenset({0, 1, 2, 30, 60})
+
+
+@dataclass(frozen=True, slots=True)
+class WriterOptions:
+    """How :class:`ProgramWriter` formats numbers and marks inserted lines.
+
+    Attributes:
+        length_decimals: Decimals of linear axis words and F in millimetres.
+        inch_decimals: Decimals of linear axis words and F in inches (G20).
+        angle_decimals: Decimals of rotary axis words [deg].
+        marker: Comment appended to inserted lines (``""`` for none).
+        strip_zeros: Strip trailing zeros of the fixed decimals (``19.0230`` → ``19.023``).
+    """
+
+    length_decimals: int = 4
+    inch_decimals: int = 5
+    angle_decimals: int = 5
+    marker: str = "(machtool: inserted)"
+    strip_zeros: bool = True
+
+    def __post_init__(self) -> None:
+        for name in ("length_decimals", "inch_decimals", "angle_decimals"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value <= 12:
+                raise GcodeError("<options>", 0, f"{name}={value!r}", "must be an integer 0..12")
+        if not isinstance(self.marker, str) or "\n" in self.marker or "\r" in self.marker:
+            raise GcodeError(
+                "<options>", 0, f"marker={self.marker!r}", "must be a one-line comment"
+            )
+
+
+def format_number(
+    value: float,
+    decimals: int,
+    *,
+    strip_zeros: bool = True,
+    trailing_dot: bool = False,
+    leading_zero: bool = True,
+) -> str:
+    """Format a G-code number with fixed decimals, never in exponent notation, never ``-0``.
+
+    Args:
+        value: The value, in program units [mm, inch or deg].
+        decimals: Digits after the point.
+        strip_zeros: Strip trailing zeros after the point.
+        trailing_dot: When nothing is left after the point, end with ``.`` (``90.``) instead of
+            ``.0`` (``90.0``).
+        leading_zero: Keep the zero before the point of a value below 1 (``0.75`` vs ``.75``).
+
+    Returns:
+        The number text.
+
+    Raises:
+        GcodeError: The value is NaN or infinite.
+    """
+    if not math.isfinite(value):
+        raise GcodeError("<writer>", 0, repr(value), "value is not finite")
+    return _finish("%.*f" % (decimals, value), strip_zeros, trailing_dot, leading_zero)
+
+
+def _finish(txt: str, strip: bool, dot: bool, lead: bool) -> str:
+    if strip and "." in txt:
+        txt = txt.rstrip("0")
+    if "." not in txt:
+        txt += "."
+    if txt[-1] == "." and not dot:
+        txt += "0"
+    if txt[0] == "-" and not txt.strip("-0."):
+        txt = txt[1:]
+    if not lead:
+        if txt[:2] == "0." and len(txt) > 2 and txt != "0.0":
+            txt = txt[1:]
+        elif txt[:3] == "-0." and len(txt) > 3:
+            txt = "-" + txt[2:]
+    return txt
+
+
+def _num_text(word: str) -> tuple[str, str]:
+    """Split a word into (letter and blanks, number text)."""
+    i = 1
+    n = len(word)
+    while i < n and word[i] in " \t":
+        i += 1
+    return word[:i], word[i:]
+
+
+def _num_value(num: str) -> float:
+    if " " in num or "\t" in num:
+        num = num.replace(" ", "").replace("\t", "")
+    return float(num)
+
+
+def _line_ending(raw: str) -> str:
+    if raw.endswith("\r\n"):
+        return "\r\n"
+    if raw.endswith("\n"):
+        return "\n"
+    if raw.endswith("\r"):
+        return "\r"
+    return ""
+
+
+class ProgramWriter:
+    """Write blocks of a program to a text stream.
+
+    Args:
+        stream: Output text stream (open it with ``newline=""``).
+        axes: Machine axis letters in machine order (as given to the reader).
+        rotary: Which axes are rotary: one bool per axis, or a collection of rotary letters;
+            default A, B and C.
+        options: :class:`WriterOptions`.
+        file: Name of the program for error messages.
+
+    Raises:
+        AxisValueError: Bad axis letters.
+    """
+
+    def __init__(
+        self,
+        stream: TextIO,
+        *,
+        axes: Sequence[str],
+        rotary: Sequence[bool] | Collection[str] | None = None,
+        options: WriterOptions | None = None,
+        file: str = "<output>",
+    ) -> None:
+        from machtool.exceptions import AxisValueError
+
+        if options is None:
+            options = WriterOptions()
+        axes_t = tuple(str(a).upper() for a in axes)
+        if not axes_t or len(set(axes_t)) != len(axes_t) or not set(axes_t) <= AXIS_LETTERS:
+            raise AxisValueError(" ".join(axes_t), "axes must be distinct axis letters")
+        if rotary is None:
+            rot = tuple(a in ROTARY_LETTERS for a in axes_t)
+        else:
+            items = list(rotary)
+            if items and all(isinstance(r, bool) for r in items):
+                if len(items) != len(axes_t):
+                    raise AxisValueError(repr(items), "need one rotary flag per axis")
+                rot = tuple(items)
+            else:
+                letters = {str(r).upper() for r in items}
+                if not letters <= set(axes_t):
+                    raise AxisValueError(repr(items), "rotary letters must be machine axes")
+                rot = tuple(a in letters for a in axes_t)
+        self._write = stream.write
+        self.axes = axes_t
+        self.rotary = rot
+        self.options = options
+        self.file = str(file)
+        self._ax_index = {a: i for i, a in enumerate(axes_t)}
+        ld, idec, ad = options.length_decimals, options.inch_decimals, options.angle_decimals
+        self._dec_mm = tuple(ad if r else ld for r in rot)
+        self._dec_in = tuple(ad if r else idec for r in rot)
+        self._spec_mm = tuple(f"%.{d}f" for d in self._dec_mm)
+        self._spec_in = tuple(f"%.{d}f" for d in self._dec_in)
+        self._scale_in = tuple(1.0 if r else _MM_PER_INCH for r in rot)
+        self._scale_mm = (1.0,) * len(axes_t)
+        # Half a unit of the last decimal: differences beyond it cannot format equal.
+        self._near_mm = tuple(10.0 ** (-d) for d in self._dec_mm)
+        self._near_in = tuple(10.0 ** (-d) for d in self._dec_in)
+        self._strip = options.strip_zeros
+        self._marker = (" " + options.marker) if options.marker else ""
+        self._pos: list[float] | None = None
+        self._out_motion: int | None = None  # None: same as the source's
+        self._out_f: float | None = None  # None: same as the source's
+        self._ending = "\n"
+        self._sync_from: tuple[float, ...] | None = None
+        self.lines_written = 0
+
+    # ------------------------------------------------------------------ public
+
+    @property
+    def position(self) -> tuple[float, ...] | None:
+        """Axis values commanded by the output so far [mm, deg] (``None`` before any motion)."""
+        return None if self._pos is None else tuple(self._pos)
+
+    def copy(self, block: Block) -> None:
+        """Write a block back byte for byte.
+
+        After UNKNOWN (passed-through) blocks the written position takes over, at the next motion
+        block, the axis values the reader inferred across them. A MOTION block is written as :meth:`motion` with its own points, which is byte for byte
+        unless earlier rewriting changed the modal motion the block relies on.
+        """
+        if block.kind is BlockKind.MOTION:
+            self.motion(block, block.points)
+            return
+        raw = block.raw
+        self._write(raw)
+        self.lines_written += 1
+        if raw[-1:] in ("\n", "\r"):
+            self._ending = _line_ending(raw)
+        if block._mword is not None:
+            self._out_motion = None
+        if self._out_f is not None and self._has_f_word(block):
+            self._out_f = None
+        if block.kind is BlockKind.UNKNOWN and self._sync_from is None:
+            self._sync_from = block.start
+
+    def motion(
+        self,
+        block: Block,
+        points: Sequence[Sequence[float]],
+        *,
+        feeds: Sequence[float | None] | None = None,
+        inserted: Sequence[bool] | None = None,
+    ) -> None:
+        """Write a motion block through new points.
+
+        Args:
+            block: The MOTION block read from the source.
+            points: k absolute axis tuples [mm, deg] in machine order (already compensated); the
+                last is the block's end. For a linear block the first k−1 are intermediate
+                points; for an arc all are chord ends.
+            feeds: F to write for each point [mm/min under G94, 1/min under G93], or ``None``
+                entries (keep). For the last point a value different from the block's F replaces
+                the F word's value (or adds an F word).
+            inserted: Whether each point's line gets the marker comment; default all but the
+                last.
+
+        Raises:
+            GcodeError: Not a MOTION block, bad lengths, a NaN or infinite value, or points
+                inserted into a block with M codes that cannot be repeated.
+        """
+        if block.kind is not BlockKind.MOTION:
+            raise self._error(block, "the writer was asked to move a block that moves nothing")
+        k = len(points)
+        nax = len(self.axes)
+        if k == 0:
+            raise self._error(block, "a motion block needs at least one point")
+        last = points[-1]
+        if len(last) != nax:
+            raise self._error(block, f"a point needs {nax} axis values ({' '.join(self.axes)})")
+        if not math.isfinite(sum(last)):
+            self._raise_not_finite(block, last)
+        if feeds is not None:
+            if len(feeds) != k:
+                raise self._error(block, f"feeds must have one entry per point ({k})")
+            for f in feeds:
+                if f is not None and (not math.isfinite(f) or f < 0):
+                    raise self._error(block, f"feed {f!r} is not a finite non-negative number")
+        if inserted is not None and len(inserted) != k:
+            raise self._error(block, f"inserted must have one entry per point ({k})")
+        for p in points[:-1]:
+            if len(p) != nax:
+                raise self._error(block, f"a point needs {nax} axis values")
+            if not math.isfinite(sum(p)):
+                self._raise_not_finite(block, p)
+        if self._pos is None:
+            self._pos = list(block.start)
+        elif self._sync_from is not None:
+            # Passed-through blocks were written as in the source: take over the axis values the
+            # reader inferred across them.
+            pos = self._pos
+            for i, (a, b) in enumerate(zip(self._sync_from, block.start)):
+                if a != b:
+                    pos[i] = b
+        self._sync_from = None
+        raw = block.raw
+        ending = _line_ending(raw)
+        if ending:
+            self._ending = ending
+        if block.motion >= 2 and self._arc_unchanged(block, points, feeds):
+            self._write_unchanged_arc(block)
+            return
+        out: list[str] = []
+        if k > 1:
+            if (
+                feeds is None
+                and block.state.feed_mode is FeedMode.INVERSE_TIME
+                and block.feed is not None
+            ):
+                feeds = self._inverse_time_feeds(block, points)
+            self._inserted_lines(block, points, feeds, inserted, ending or self._ending, out)
+        self._final_line(block, last, feeds, k > 1, ending, out)
+        for line in out:
+            self._write(line)
+        self.lines_written += len(out)
+
+    # ------------------------------------------------------------------ helpers
+
+    def _error(self, block: Block, reason: str) -> GcodeError:
+        return GcodeError(self.file, block.line, block.text, reason)
+
+    def _raise_not_finite(self, block: Block, point: Sequence[float]) -> None:
+        for letter, v in zip(self.axes, point):
+            if not math.isfinite(v):
+                raise self._error(block, f"value {v!r} for axis {letter} is not finite")
+        raise self._error(block, "axis values are not finite")
+
+    def _words(self, block: Block) -> tuple[list[str], list[str] | None]:
+        """The block's words, and its separators (``None``: single spaces, none around)."""
+        if block._toks is not None:
+            return list(block._toks), None
+        segs = block._segs
+        if segs is None:
+            return [], None
+        return segs[1::2], segs[0::2]
+
+    def _has_f_word(self, block: Block) -> bool:
+        words, _ = self._words(block)
+        return any(w[0] in "Ff" for w in words)
+
+    def _fmt(self, value: float, spec: str, num: str | None) -> str:
+        """Format ``value`` with ``spec`` in the style of the replaced number text ``num``."""
+        if num is None:
+            return _finish(spec % value, self._strip, False, True)
+        lead = not (num[:1] == "." or num[:2] in ("-.", "+."))
+        return _finish(spec % value, self._strip, num[-1:] == ".", lead)
+
+    def _feed_text(self, block: Block, feed: float, num: str | None) -> str:
+        state = block.state
+        if state.feed_mode is FeedMode.INVERSE_TIME:
+            dec = self.options.length_decimals
+        elif state.inch:
+            feed = feed / _MM_PER_INCH
+            dec = self.options.inch_decimals
+        else:
+            dec = self.options.length_decimals
+        return self._fmt(feed, f"%.{dec}f", num)
+
+    def _feed_value(self, block: Block, txt: str) -> float:
+        """Value of an F text in the block's feed units (as ``Block.feed``)."""
+        v = float(txt)
+        state = block.state
+        if state.inch and state.feed_mode is not FeedMode.INVERSE_TIME:
+            return v * _MM_PER_INCH
+        return v
+
+    def _arc_unchanged(
+        self, block: Block, points: Sequence[Sequence[float]], feeds
+    ) -> bool:
+        src = block.points
+        if len(points) != len(src):
+            return False
+        if feeds is not None and any(f is not None and f != block.feed for f in feeds):
+            return False
+        specs, scales = self._specs(block)
+        pos = self._pos
+        for i, spec in enumerate(specs):
+            if pos[i] != block.start[i] and spec % (pos[i] / scales[i]) != spec % (
+                block.start[i] / scales[i]
+            ):
+                return False
+        for p, q in zip(points, src):
+            for i, spec in enumerate(specs):
+                if p[i] != q[i] and spec % (p[i] / scales[i]) != spec % (q[i] / scales[i]):
+                    return False
+        return True
+
+    def _specs(self, block: Block) -> tuple[tuple[str, ...], tuple[float, ...]]:
+        if block.state.inch:
+            return self._spec_in, self._scale_in
+        return self._spec_mm, self._scale_mm
+
+    def _write_unchanged_arc(self, block: Block) -> None:
+        """Write an arc back as it was (inserting G2/G3 if the output's modal motion differs)."""
+        raw = block.raw
+        if block._mword is None and self._out_motion is not None and (
+            self._out_motion != block.motion
+        ):
+            words, seps = self._words(block)
+            at = 1 if words and words[0][:1] in "Nn" else 0
+            word = f"G{int(block.motion)}"
+            if seps is None:
+                words.insert(at, word)
+                raw = " ".join(words) + _line_ending(raw)
+            else:
+                self._insert(words, seps, at, word, before=True)
+                raw = self._join(words, seps) + _line_ending(raw)
+        self._write(raw)
+        self.lines_written += 1
+        self._out_motion = None
+        self._advance_as_source(block)
+
+    def _advance_as_source(self, block: Block) -> None:
+        """Update the written position for a block written as in the source."""
+        pos = self._pos
+        if pos is None:
+            return
+        end = block.points[-1]
+        start = block.start
+        if block.state.incremental and block.state.work_offset != 53:
+            for i in range(len(pos)):
+                pos[i] += end[i] - start[i]
+        else:
+            words, _ = self._words(block)
+            for w in words:
+                i = self._ax_index.get(w[0].upper())
+                if i is not None:
+                    pos[i] = end[i]
+
+    def _inverse_time_feeds(
+        self, block: Block, points: Sequence[Sequence[float]]
+    ) -> list[float | None]:
+        prev = list(self._pos)
+        lengths = []
+        for p in points:
+            lengths.append(math.sqrt(sum((a - b) ** 2 for a, b in zip(p, prev))))
+            prev = p
+        total = sum(lengths)
+        f = block.feed
+        k = len(points)
+        if total <= 0.0:
+            return [f * k] * k
+        return [f * total / li if li > 0.0 else f * k for li in lengths]
+
+    def _prefix_words(self, block: Block) -> list[str]:
+        """Words of the block to repeat on its first inserted line (see the module doc)."""
+        words, _ = self._words(block)
+        prefix = []
+        has_g64 = False
+        for w in words:
+            head, num = _num_text(w)
+            letter = head[0].upper()
+            if letter == "G" and abs(_num_value(num) - 64.0) < 1e-9:
+                has_g64 = True
+        for w in words:
+            head, num = _num_text(w)
+            letter = head[0].upper()
+            if letter in self._ax_index or letter in "NFIJKR":
+                continue
+            if letter == "G":
+                v = _num_value(num)
+                if v in _MOTION_G or abs(v - 53.0) < 1e-9:
+                    continue
+                prefix.append(w)
+            elif letter in "HDST":
+                prefix.append(w)
+            elif letter == "M":
+                m = _num_value(num)
+                if m in _PREFIX_M:
+                    prefix.append(w)
+                elif m not in _AFTER_MOTION_M:
+                    raise self._error(
+                        block,
+                        f"cannot insert points before this block: M{num} would run after the "
+                        "inserted moves instead of before the move",
+                    )
+            elif letter in "PQ" and has_g64:
+                prefix.append(w)
+            elif letter == "P" and block.motion >= 2:
+                continue
+            else:
+                raise self._error(
+                    block, f"cannot insert points before this block: {w} cannot be repeated"
+                )
+        return prefix
+
+    def _inserted_lines(
+        self,
+        block: Block,
+        points: Sequence[Sequence[float]],
+        feeds: Sequence[float | None] | None,
+        inserted: Sequence[bool] | None,
+        ending: str,
+        out: list[str],
+    ) -> None:
+        specs, scales = self._specs(block)
+        incr = block.state.incremental and block.state.work_offset != 53
+        pos = self._pos
+        lin = 1 if block.motion >= 2 else int(block.motion)
+        head = [f"G{lin}"]
+        if block.state.work_offset == 53:
+            head.insert(0, "G53")
+        prefix = self._prefix_words(block)
+        eob = ";" if block.text.rstrip().endswith(";") else ""
+        letters = self.axes
+        strip = self._strip
+        for j in range(len(points) - 1):
+            p = points[j]
+            words = head + prefix if j == 0 else list(head)
+            moved = False
+            for i, letter in enumerate(letters):
+                v = p[i]
+                s = scales[i]
+                if incr:
+                    txt = _finish(specs[i] % ((v - pos[i]) / s), strip, False, True)
+                    inc = float(txt)
+                    if inc == 0.0:
+                        continue
+                    pos[i] += inc * s
+                else:
+                    if v == pos[i]:
+                        continue
+                    a = specs[i] % (v / s)
+                    if a == specs[i] % (pos[i] / s):
+                        continue
+                    txt = _finish(a, strip, False, True)
+                    pos[i] = float(txt) * s
+                words.append(letter + txt)
+                moved = True
+            f = feeds[j] if feeds is not None else None
+            if f is not None:
+                ftxt = self._feed_text(block, f, None)
+                words.append("F" + ftxt)
+                self._out_f = f
+            if not moved and (j > 0 or not prefix):
+                continue
+            mark = self._marker if (inserted is None or inserted[j]) else ""
+            out.append(" ".join(words) + mark + eob + ending)
+            self._out_motion = lin if lin != block.motion else None
+            prefix = []
+
+    @staticmethod
+    def _insert(words: list[str], seps: list[str], at: int, word: str, *, before: bool) -> None:
+        """Insert ``word`` before word ``at`` (``before``) or after word ``at``."""
+        packed = all(not s for s in seps[1:-1]) and len(words) > 1
+        sep = "" if packed else " "
+        if before:
+            words.insert(at, word)
+            seps.insert(at + 1, sep)
+        else:
+            words.insert(at + 1, word)
+            seps.insert(at + 1, sep)
+
+    @staticmethod
+    def _remove(words: list[str], seps: list[str], at: int) -> None:
+        del words[at]
+        before = seps[at]
+        after = seps[at + 1]
+        if at > 0 and not before.strip(" \t"):
+            del seps[at]
+        elif at + 1 < len(seps) - 1 and not after.strip(" \t"):
+            del seps[at + 1]
+        else:
+            seps[at : at + 2] = [before + after]
+
+    @staticmethod
+    def _join(words: list[str], seps: list[str]) -> str:
+        parts = [seps[0]]
+        for w, s in zip(words, seps[1:]):
+            parts.append(w)
+            parts.append(s)
+        return "".join(parts)
+
+    def _final_line(  # noqa: C901 - one line, many cases
+        self,
+        block: Block,
+        point: Sequence[float],
+        feeds: Sequence[float | None] | None,
+        had_inserted: bool,
+        ending: str,
+        out: list[str],
+    ) -> None:
+        toks = block._toks
+        if toks is not None:
+            words = list(toks)
+            seps = None
+            fast = True
+        else:
+            words, seps = self._words(block)
+            fast = False
+        axi = self._ax_index.get
+        is_arc = block.motion >= 2
+        present: dict[int, int] = {}
+        fk = -1
+        mk = -1
+        remove: list[int] = []
+        last_axis = -1
+        for wi, w in enumerate(words):
+            letter = w[0] if fast else w[0].upper()
+            i = axi(letter)
+            if i is not None:
+                present[i] = wi
+                last_axis = wi
+            elif letter == "F":
+                fk = wi
+            elif letter == "G":
+                if fast:
+                    mk = wi
+                else:
+                    v = _num_value(_num_text(w)[1])
+                    if v in _MOTION_G:
+                        mk = wi
+            elif is_arc and letter in "IJKRP":
+                remove.append(wi)
+        state = block.state
+        incr = state.incremental and state.work_offset != 53
+        if state.inch:
+            specs, scales, near = self._spec_in, self._scale_in, self._near_in
+        else:
+            specs, scales, near = self._spec_mm, self._scale_mm, self._near_mm
+        pos = self._pos
+        end_src = block.points[-1]
+        start_src = block.start
+        strip = self._strip
+        changed = False
+        appended: list[str] = []
+        for i, letter in enumerate(self.axes):
+            v = point[i]
+            s = scales[i]
+            wi = present.get(i)
+            if wi is not None:
+                e = end_src[i]
+                if not incr:
+                    if v == e:
+                        pos[i] = e
+                        continue
+                    w = words[wi]
+                    if fast:
+                        head, num = letter, w[1:]
+                    else:
+                        head, num = _num_text(w)
+                    if abs(v - e) < near[i] * s:
+                        txt = self._fmt(v / s, specs[i], num)
+                        if float(txt) == _num_value(num):
+                            pos[i] = e
+                            continue
+                    else:
+                        lead = not (num[:1] == "." or num[:2] in ("-.", "+."))
+                        txt = _finish(specs[i] % (v / s), strip, num[-1:] == ".", lead)
+                    words[wi] = head + txt
+                    pos[i] = float(txt) * s
+                    changed = True
+                else:
+                    if v == e and pos[i] == start_src[i]:
+                        pos[i] = e
+                        continue
+                    w = words[wi]
+                    if fast:
+                        head, num = letter, w[1:]
+                    else:
+                        head, num = _num_text(w)
+                    orig = _num_value(num)
+                    txt = self._fmt((v - pos[i]) / s, specs[i], num)
+                    inc = float(txt)
+                    if inc == orig:
+                        pos[i] += orig * s
+                        continue
+                    words[wi] = head + txt
+                    pos[i] += inc * s
+                    changed = True
+            else:
+                if not incr:
+                    if v == pos[i]:
+                        continue
+                    a = specs[i] % (v / s)
+                    if a == specs[i] % (pos[i] / s):
+                        continue
+                    txt = _finish(a, strip, False, True)
+                    pos[i] = float(txt) * s
+                else:
+                    txt = _finish(specs[i] % ((v - pos[i]) / s), strip, False, True)
+                    inc = float(txt)
+                    if inc == 0.0:
+                        continue
+                    pos[i] += inc * s
+                appended.append(letter + txt)
+                changed = True
+
+        # Feed.
+        src_feed = block.feed
+        want = src_feed
+        if feeds is not None and feeds[-1] is not None:
+            want = feeds[-1]
+        f_append = None
+        if fk >= 0:
+            if want is not None and want != src_feed:
+                w = words[fk]
+                head, num = ("F", w[1:]) if fast else _num_text(w)
+                txt = self._feed_text(block, want, num)
+                if float(txt) != _num_value(num):
+                    words[fk] = head + txt
+                    changed = True
+            out_f = want
+        else:
+            eff = src_feed if self._out_f is None else self._out_f
+            if want is not None and eff != want:
+                f_append = "F" + self._feed_text(block, want, None)
+                changed = True
+            out_f = want if want is not None else eff
+        self._out_f = None if out_f == src_feed else out_f
+
+        # Motion word.
+        lin = 1 if is_arc else int(block.motion)
+        insert_motion = False
+        if mk >= 0:
+            if is_arc:
+                w = words[mk]
+                head, num = ("G", w[1:]) if fast else _num_text(w)
+                words[mk] = head + ("01" if num.startswith("0") else "1")
+                changed = True
+        else:
+            eff_motion = block.motion if self._out_motion is None else self._out_motion
+            if eff_motion != lin:
+                insert_motion = True
+                changed = True
+        if remove:
+            changed = True
+        self._out_motion = None if lin == block.motion else lin
+
+        if not changed:
+            out.append(block.raw)
+            return
+        # Edit the word list: appended axes after the last axis word, F at the end, removals,
+        # motion word first (after N).
+        if fast:
+            if appended:
+                at = (last_axis if last_axis >= 0 else len(words) - 1) + 1
+                words[at:at] = appended
+                remove = [r + len(appended) if r >= at else r for r in remove]
+            if f_append is not None:
+                words.append(f_append)
+            for r in sorted(remove, reverse=True):
+                del words[r]
+            if insert_motion:
+                words.insert(1 if words and words[0][0] == "N" else 0, f"G{lin}")
+            out.append(" ".join(words) + ending)
+            return
+        if seps is None:  # pragma: no cover - toks are handled above
+            seps = [""] + [" "] * (len(words) - 1) + [""]
+        if appended:
+            at = last_axis if last_axis >= 0 else len(words) - 1
+            for j, word in enumerate(appended):
+                self._insert(words, seps, at + j, word, before=False)
+            remove = [r + len(appended) if r > at else r for r in remove]
+        if f_append is not None:
+            self._insert(words, seps, len(words) - 1, f_append, before=False)
+        for r in sorted(remove, reverse=True):
+            self._remove(words, seps, r)
+        if insert_motion:
+            at = 1 if words and words[0][:1] in "Nn" else 0
+            if at < len(words):
+                self._insert(words, seps, at, f"G{lin}", before=True)
+            else:
+                self._insert(words, seps, at - 1, f"G{lin}", before=False)
+        out.append(self._join(words, seps) + ending)
