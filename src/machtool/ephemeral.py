@@ -82,6 +82,10 @@ class EphemeralOptions:
         chunk_blocks: Blocks per processing chunk.
         jobs: Worker processes compensating chunks while the main process reads and writes;
             0 chooses: one per core for programs over 2 MB, else none (in-process).
+        rotary_start_known: Take the rotary axes as known at 0 before the program commands
+            them (a five-axis machine runs a three-axis program with its rotary axes at home).
+            Linear axes are never assumed: blocks before every linear axis has been commanded
+            are written unchanged and reported.
     """
 
     max_segment: float = 8.0
@@ -94,6 +98,7 @@ class EphemeralOptions:
     writer: WriterOptions = field(default_factory=WriterOptions)
     chunk_blocks: int = 20000
     jobs: int = 0
+    rotary_start_known: bool = True
 
 
 @dataclass
@@ -312,11 +317,13 @@ class _KnownAxes:
 
     Before every axis has been commanded once, the machine's pose is unknown (the reader starts
     from zeros), so such blocks are written unchanged and reported, never compensated: adding
-    axis words the program never wrote could send an axis somewhere it never was.
+    axis words the program never wrote could send an axis somewhere it never was. Axes in
+    ``assumed`` (by default the rotary axes, at 0) count as known from the start.
     """
 
-    def __init__(self, axes: Sequence[str], reader: ProgramReader) -> None:
-        self.missing = set(axes)
+    def __init__(self, axes: Sequence[str], reader: ProgramReader,
+                 assumed: Sequence[str] = ()) -> None:
+        self.missing = set(axes) - set(assumed)
         self.reader = reader
 
     def known(self, block: Block) -> bool:
@@ -675,7 +682,10 @@ def compensate_program(
             n_axes = len(compensator.axis_names)
             jobs = _jobs(options, source)
             chunks = _chunks(reader.blocks(), options.chunk_blocks)
-            known = _KnownAxes(compensator.axis_names, reader)
+            assumed = ([a for a, r in zip(compensator.axis_names, compensator.rotary,
+                                          strict=True) if r]
+                       if options.rotary_start_known else [])
+            known = _KnownAxes(compensator.axis_names, reader, assumed)
             if jobs == 0:
                 for chunk in chunks:
                     motion, unknown = _split_known(chunk, known)

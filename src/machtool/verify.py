@@ -38,6 +38,8 @@ class VerificationResult:
         residual: Twist at the compensated command [m, rad], (M, 6).
         compensable: Its compensable part [m, rad], (M, 6).
         uncompensable: The rotation the rotary axes cannot produce [m, rad], (M, 6).
+        unchanged: Whether the point is exactly the original's (a block written unchanged,
+            e.g. before every axis was commanded), (M,).
     """
 
     lines: np.ndarray
@@ -47,12 +49,14 @@ class VerificationResult:
     residual: np.ndarray
     compensable: np.ndarray
     uncompensable: np.ndarray
+    unchanged: np.ndarray
 
     @property
     def worst(self) -> int:
-        """Index of the point with the largest compensable residual (lengths in m and angles in
-        rad added, as in the least squares)."""
-        return int(np.argmax(np.linalg.norm(self.compensable, axis=1)))
+        """Index of the changed point with the largest compensable residual (lengths in m and
+        angles in rad added, as in the least squares); −1 if no point changed."""
+        norms = np.where(self.unchanged, -1.0, np.linalg.norm(self.compensable, axis=1))
+        return int(np.argmax(norms)) if np.any(~self.unchanged) else -1
 
 
 def _motion_points(path: Path, options: EphemeralOptions, axes: tuple[str, ...]
@@ -87,6 +91,64 @@ def _motion_points(path: Path, options: EphemeralOptions, axes: tuple[str, ...]
     return np.array(points), np.array(lines), tools
 
 
+def _nearest_on_path(machine, compensator: _Compensator, Qc: np.ndarray, start: np.ndarray,
+                     end: np.ndarray, samples: int = 64) -> np.ndarray:
+    """Program points on the original segments nearest to the actual tool tips.
+
+    Args:
+        machine: The actual machine.
+        compensator: Maps program values to axes.
+        Qc: Compensated axis commands [m, rad], (M, n).
+        start: Segment starts [mm, deg], (M, n).
+        end: Segment ends [mm, deg], (M, n).
+        samples: Samples of the nominal tool-tip path per segment.
+
+    Returns:
+        Target program values [mm, deg], (M, n): the segment point whose nominal tool tip (in the
+        workpiece frame) is nearest to where the actual tool tip is.
+    """
+    _, tip = machine.tool_in_workpiece(Qc, actual=True)
+    t = np.linspace(0.0, 1.0, samples + 1)
+    path = start[:, None] + t[None, :, None] * (end - start)[:, None]  # (M, S, n)
+    flat = compensator.axes_of(machine, path.reshape(-1, path.shape[-1]))
+    _, nominal = machine.tool_in_workpiece(flat, actual=False)
+    nominal = nominal.reshape(len(Qc), samples + 1, 3)
+    k = np.argmin(np.linalg.norm(nominal - tip[:, None], axis=2), axis=1)
+    lo, hi = np.maximum(k - 1, 0), np.minimum(k + 1, samples)
+    rows = np.arange(len(Qc))
+    a, b = nominal[rows, lo], nominal[rows, hi]
+    chord = b - a
+    length2 = np.einsum("ij,ij->i", chord, chord)
+    u = np.clip(np.einsum("ij,ij->i", tip - a, chord) / np.where(length2 > 0, length2, 1.0),
+                0.0, 1.0)
+    fraction = t[lo] + u * (t[hi] - t[lo])
+    return start + fraction[:, None] * (end - start)
+
+
+def _best_on_path(machine, compensator: _Compensator, Qc: np.ndarray, start: np.ndarray,
+                  end: np.ndarray, lever: float) -> np.ndarray:
+    """Targets of intermediate points: the segment point that best explains the actual pose.
+
+    Starts from the point whose nominal tool tip is nearest to the actual one, then takes one
+    exact step (the residual is linear in the path parameter to first order) that minimises
+    ``‖compensable position residual‖² + lever² ‖compensable angle residual‖²``: along a move
+    that turns the rotary axes, a shift along the path changes the desired orientation too.
+    """
+    first = _nearest_on_path(machine, compensator, Qc, start, end)
+    span = end - start
+    h = 1e-6
+    Q0 = compensator.axes_of(machine, first)
+    Qh = compensator.axes_of(machine, first + h * span)
+    r0, _ = split_residual(machine, Qc, machine.twists(Qc, targets=Q0), Q0)
+    rh, _ = split_residual(machine, Qc, machine.twists(Qc, targets=Qh), Qh)
+    weight = np.array([1.0, 1.0, 1.0, lever * 1e-3, lever * 1e-3, lever * 1e-3])
+    g = (rh - r0) / h * weight
+    w0 = r0 * weight
+    gg = np.einsum("ij,ij->i", g, g)
+    step = np.where(gg > 0, -np.einsum("ij,ij->i", g, w0) / np.where(gg > 0, gg, 1.0), 0.0)
+    return first + step[:, None] * span
+
+
 def verify_program(
     machines: MachineSet,
     original: str | os.PathLike[str],
@@ -95,6 +157,7 @@ def verify_program(
     *,
     match_length: float = 2.0,
     match_angle: float = 0.2,
+    lever: float = 100.0,
 ) -> VerificationResult:
     """Residual twist of every point of a compensated program.
 
@@ -106,6 +169,8 @@ def verify_program(
         match_length: A compensated point matches an original point when its linear axes are
             within this distance [mm] ...
         match_angle: ... and its rotary axes within this angle [deg].
+        lever: Characteristic length weighting angles against lengths when the target of an
+            intermediate point is chosen along its segment [mm].
 
     Returns:
         The residuals.
@@ -120,32 +185,25 @@ def verify_program(
     P, p_lines, p_tools = _motion_points(Path(original), options, axes)
     C, c_lines, _ = _motion_points(Path(compensated), options, axes)
     scale = np.where(rotary, match_angle, match_length)
-    targets = np.empty_like(C)
-    original_lines = np.empty(len(C), dtype=int)
-    inserted = np.zeros(len(C), dtype=bool)
+    matched = np.full(len(C), -1)   # original point index of a matched point
+    segment = np.full(len(C), -1)   # original point index ending the segment of an inserted one
     i = 0  # next original point
-    previous = P[0] if len(P) else None
     for j in range(len(C)):
         if i >= len(P):
             raise GcodeError(str(compensated), int(c_lines[j]), "",
                              "more motion points than the original program can explain")
         if np.all(np.abs(C[j] - P[i]) <= scale):
-            targets[j] = P[i]
-            original_lines[j] = p_lines[i]
-            previous = P[i]
+            matched[j] = i
             i += 1
-            continue
-        start = previous if j > 0 and previous is not None else P[i]
-        direction = P[i] - start
-        norm = float(direction @ direction)
-        t = float(np.clip((C[j] - start) @ direction / norm, 0.0, 1.0)) if norm > 0 else 1.0
-        targets[j] = start + t * (P[i] - start)
-        original_lines[j] = p_lines[i]
-        inserted[j] = True
+        else:
+            segment[j] = i
     if i != len(P):
         raise GcodeError(str(compensated), int(c_lines[-1]) if len(c_lines) else 0, "",
                          f"{len(P) - i} motion points of the original program have no "
                          "compensated counterpart")
+    inserted = segment >= 0
+    original_lines = p_lines[np.where(inserted, segment, matched)]
+    starts = np.vstack((P[:1], P[:-1]))  # start of the segment ending at each original point
     before = np.empty((len(C), 6))
     residual = np.empty((len(C), 6))
     compensable = np.empty((len(C), 6))
@@ -155,10 +213,21 @@ def verify_program(
     for tool in set(tool_keys):
         mask = np.array([t == tool for t in tool_keys])
         machine = machines.get(tool)
-        Q0 = compensator.axes_of(machine, targets[mask])
         Qc = compensator.axes_of(machine, C[mask])
+        index = np.flatnonzero(mask)
+        targets = np.empty_like(C[mask])
+        ends = matched[index] >= 0
+        targets[ends] = P[matched[index[ends]]]
+        if np.any(~ends):
+            ins = index[~ends]
+            targets[~ends] = _best_on_path(machine, compensator, Qc[~ends],
+                                           starts[segment[ins]], P[segment[ins]], lever)
+        Q0 = compensator.axes_of(machine, targets)
         before[mask] = machine.twists(Q0)
         residual[mask] = machine.twists(Qc, targets=Q0)
         compensable[mask], uncompensable[mask] = split_residual(machine, Qc, residual[mask], Q0)
+    unchanged = np.zeros(len(C), dtype=bool)
+    ends = matched >= 0
+    unchanged[ends] = np.all(C[ends] == P[matched[ends]], axis=1)
     return VerificationResult(c_lines, original_lines, inserted, before, residual, compensable,
-                              uncompensable)
+                              uncompensable, unchanged)

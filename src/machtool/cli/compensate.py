@@ -99,6 +99,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help="largest allowed rotary correction [deg] (default 0.1)")
     parser.add_argument("--marker", default="(machtool: inserted)",
                         help="comment written on inserted lines")
+    parser.add_argument("--length-decimals", type=int, default=4, metavar="N",
+                        help="decimals of mm values (default 4, the control's resolution; inch "
+                             "values get one more)")
+    parser.add_argument("--angle-decimals", type=int, default=5, metavar="N",
+                        help="decimals of degree values (default 5)")
     parser.add_argument("--report", metavar="FILE.json", help="write a per-point JSON report")
     parser.add_argument("--quiet", action="store_true", help="no summary, no progress bar")
     _add_program_options(parser)
@@ -151,7 +156,9 @@ def run_compensate(args: argparse.Namespace) -> int:
     options = _options(
         args, max_segment=args.max_segment, max_correction_length=args.max_correction,
         max_correction_angle=args.max_correction_angle,
-        writer=WriterOptions(marker=args.marker))
+        writer=WriterOptions(marker=args.marker, length_decimals=args.length_decimals,
+                             inch_decimals=args.length_decimals + 1,
+                             angle_decimals=args.angle_decimals))
     summary = compensate_program(machines, program, output, options, report=args.report,
                                  progress=not args.quiet)
     if not args.quiet:
@@ -183,7 +190,7 @@ def run_verify(args: argparse.Namespace) -> int:
     for k in range(len(result.lines)):
         rows.append({
             "line": int(result.lines[k]), "original_line": int(result.original_lines[k]),
-            "inserted": bool(result.inserted[k]),
+            "inserted": bool(result.inserted[k]), "unchanged": bool(result.unchanged[k]),
             "before": dict(zip(TWIST_NAMES, (result.before[k] * scale).tolist(), strict=True)),
             "residual": dict(zip(TWIST_NAMES, (result.residual[k] * scale).tolist(),
                                  strict=True)),
@@ -193,14 +200,16 @@ def run_verify(args: argparse.Namespace) -> int:
                                       strict=True)),
         })
     comp = result.compensable * scale
-    worst_length = float(np.max(np.linalg.norm(comp[:, :3], axis=1))) if rows else 0.0
-    worst_angle = float(np.max(np.linalg.norm(comp[:, 3:], axis=1))) if rows else 0.0
-    unc = float(np.max(np.linalg.norm(result.uncompensable[:, 3:], axis=1))) * URAD_PER_RAD \
-        if rows else 0.0
+    changed = ~result.unchanged
+    worst_length = float(np.max(np.linalg.norm(comp[changed, :3], axis=1), initial=0.0))
+    worst_angle = float(np.max(np.linalg.norm(comp[changed, 3:], axis=1), initial=0.0))
+    unc = float(np.max(np.linalg.norm(result.uncompensable[changed, 3:], axis=1),
+                       initial=0.0)) * URAD_PER_RAD
     document = {"units": {"length": "um", "angle": "urad"}, "points": rows,
+                "unchanged_points": int(np.count_nonzero(result.unchanged)),
                 "worst": {"compensable_length": worst_length, "compensable_angle": worst_angle,
                           "uncompensable_angle": unc,
-                          "line": rows[result.worst]["line"] if rows else None}}
+                          "line": rows[result.worst]["line"] if result.worst >= 0 else None}}
     if args.json:
         json.dump(document, sys.stdout, indent=1)
         print()
@@ -209,15 +218,19 @@ def run_verify(args: argparse.Namespace) -> int:
     header = "  ".join(f"{n:>9}" for n in TWIST_NAMES)
     print(f"{'line':>7} {'orig':>7} {'ins':>3}  residual (µm, µrad): {header}  compensable")
     order = range(len(rows)) if args.all else sorted(
-        range(len(rows)), key=lambda k: -np.linalg.norm(result.compensable[k]))[:10]
+        np.flatnonzero(changed), key=lambda k: -np.linalg.norm(result.compensable[k]))[:10]
     for k in order:
         r = rows[k]
         values = "  ".join(f"{r['residual'][n]:9.4f}" for n in TWIST_NAMES)
         norm = np.linalg.norm(comp[k])
         print(f"{r['line']:>7} {r['original_line']:>7} {'*' if r['inserted'] else '':>3}  "
               f"{'':21}{values}  {norm:.2e}")
-    print(f"worst compensable residual: {worst_length:.2e} µm, {worst_angle:.2e} µrad; "
-          f"largest uncompensable rotation (normal to both rotary axes): {unc:.3f} µrad")
+    print(f"worst compensable residual: {worst_length:.2e} µm, {worst_angle:.2e} µrad over "
+          f"{int(np.count_nonzero(changed))} compensated points; largest uncompensable rotation "
+          f"(normal to both rotary axes): {unc:.3f} µrad")
+    if np.any(result.unchanged):
+        print(f"{int(np.count_nonzero(result.unchanged))} points are the original's unchanged "
+              "(not compensated); their residual is the full error")
     return 0
 
 

@@ -335,6 +335,35 @@ class Machine:
                 self._dcl(Q0[start:start + CHUNK])
         return DesiredCutterLocations(R, p, Q0)
 
+    def tool_in_workpiece(self, Q: np.ndarray, *, actual: bool = True
+                          ) -> tuple[np.ndarray, np.ndarray]:
+        """Tool pose in the workpiece frame, ``(^F T_W)⁻¹ ^F T_t``, batch.
+
+        Args:
+            Q: Axis values [m, rad], shape (N, n_axes).
+            actual: Actual machine (else nominal).
+
+        Returns:
+            ``(R (N, 3, 3), p (N, 3) [m])``.
+        """
+        Q = self._check_q(np.atleast_2d(Q))
+        if not actual:
+            d = self.desired_cutter_locations(Q)
+            return np.moveaxis(d.rotation, 2, 0), d.translation.T
+        R = np.empty((Q.shape[0], 3, 3))
+        p = np.empty((Q.shape[0], 3))
+        compiled = self._compiled
+        for start in range(0, Q.shape[0], CHUNK):
+            q = Q[start:start + CHUNK]
+            motion = self._motion_values(q)
+            W = batch.evaluate_chain(compiled.workpiece,
+                                     self._values(compiled.workpiece, q, motion), q.shape[0])
+            T = batch.evaluate_chain(compiled.tool, self._values(compiled.tool, q, motion),
+                                     q.shape[0])
+            R[start:start + q.shape[0]] = np.moveaxis(batch.transpose_times(W.R, T.R), 2, 0)
+            p[start:start + q.shape[0]] = batch.transpose_apply(W.R, T.p - W.p).T
+        return R, p
+
     def _error_chunk(self, Q: np.ndarray, dcl: tuple[np.ndarray, np.ndarray],
                      compiled: _Compiled, record: bool):
         n = Q.shape[0]
