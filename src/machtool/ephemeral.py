@@ -197,14 +197,6 @@ def _si_to_program(values: np.ndarray, rotary: np.ndarray) -> np.ndarray:
     return np.where(rotary, values * DEG_PER_RAD, values * MM_PER_M)
 
 
-def _tool_length(block: Block, options: EphemeralOptions) -> float | None:
-    if options.tool_length is not None:
-        return options.tool_length
-    if block.tool is not None and block.tool in options.tool_table:
-        return float(options.tool_table[block.tool])
-    return None
-
-
 class _Compensator:
     """Compensates the points of chunks and checks them (the middle of the data flow)."""
 
@@ -405,22 +397,42 @@ class _ChunkOutput:
 
 def _chunk_input(motion_blocks: Sequence[Block], options: EphemeralOptions, n_axes: int
                  ) -> _ChunkInput:
-    starts, ends, segment_block = [], [], []
+    starts: list[tuple[float, ...]] = []
+    ends: list[tuple[float, ...]] = []
+    segment_block: list[int] = []
+    lines, rapid, feeds, inverse_time, tools = [], [], [], [], []
+    nan = math.nan
+    inverse = FeedMode.INVERSE_TIME
+    fixed_tool = options.tool_length
+    table = options.tool_table
     for index, block in enumerate(motion_blocks):
         points = block.points
-        previous = block.start
-        for point in points:
-            starts.append(previous)
-            ends.append(point)
+        if len(points) == 1:
+            starts.append(block.start)
+            ends.append(points[0])
             segment_block.append(index)
-            previous = point
-    tools = [_tool_length(b, options) for b in motion_blocks]
+        else:
+            previous = block.start
+            for point in points:
+                starts.append(previous)
+                ends.append(point)
+                segment_block.append(index)
+                previous = point
+        lines.append(block.line)
+        rapid.append(block.motion == 0)
+        feed = block.feed
+        feeds.append(nan if feed is None else feed)
+        state = block.state
+        inverse_time.append(state.feed_mode is inverse)
+        if fixed_tool is not None:
+            tools.append(fixed_tool)
+        else:
+            tool = state.tool
+            tools.append(table.get(tool, nan) if tool is not None else nan)
     return _ChunkInput(
-        lines=np.array([b.line for b in motion_blocks]),
-        rapid=np.array([b.motion == 0 for b in motion_blocks]),
-        feeds=np.array([np.nan if b.feed is None else b.feed for b in motion_blocks]),
-        inverse_time=np.array([b.feed_mode is FeedMode.INVERSE_TIME for b in motion_blocks]),
-        tools=np.array([np.nan if t is None else t for t in tools], dtype=float),
+        lines=np.array(lines), rapid=np.array(rapid, dtype=bool),
+        feeds=np.array(feeds, dtype=float), inverse_time=np.array(inverse_time, dtype=bool),
+        tools=np.array(tools, dtype=float),
         starts=np.array(starts, dtype=float).reshape(-1, n_axes),
         ends=np.array(ends, dtype=float).reshape(-1, n_axes),
         segment_block=np.array(segment_block, dtype=int),
@@ -516,8 +528,18 @@ def _write_chunk(chunk: Sequence[Block], result: _ChunkOutput | None, writer: Pr
     ``unknown`` holds the lines of motion blocks whose pose is not known yet; they are written
     unchanged.
     """
-    bounds = (np.searchsorted(result.point_block, np.arange(result.point_block[-1] + 2))
-              if result is not None and len(result.point_block) else None)
+    if result is not None and len(result.point_block):
+        # One conversion per chunk: the loop below runs once per block and must stay in Python
+        # objects (a numpy call costs microseconds).
+        bounds = np.searchsorted(result.point_block,
+                                 np.arange(result.point_block[-1] + 2)).tolist()
+        program = result.program.tolist()
+        inserted = result.inserted.tolist()
+        has_feed = ~np.isnan(result.feeds)
+        feeds = [f if h else None for f, h in zip(result.feeds.tolist(), has_feed.tolist(),
+                                                   strict=True)]
+        block_has_feed = np.add.reduceat(has_feed, bounds[:-1]).tolist() \
+            if len(bounds) > 1 else []
     index = 0
     for block in chunk:
         summary.blocks += 1
@@ -528,12 +550,10 @@ def _write_chunk(chunk: Sequence[Block], result: _ChunkOutput | None, writer: Pr
                 (block.line, "not compensated: the position of an axis the program has not "
                  "commanded yet is unknown"))
         elif block.kind is BlockKind.MOTION:
-            lo, hi = int(bounds[index]), int(bounds[index + 1])
-            feeds = result.feeds[lo:hi]
-            writer.motion(block, result.program[lo:hi].tolist(),
-                          feeds=[None if math.isnan(f) else float(f) for f in feeds]
-                          if not np.all(np.isnan(feeds)) else None,
-                          inserted=result.inserted[lo:hi].tolist())
+            lo, hi = bounds[index], bounds[index + 1]
+            writer.motion(block, program[lo:hi],
+                          feeds=feeds[lo:hi] if block_has_feed[index] else None,
+                          inserted=inserted[lo:hi])
             index += 1
         else:
             writer.copy(block)

@@ -1,6 +1,6 @@
 """YAML plumbing for error files: a safe loader that reports duplicate keys and remembers lines.
 
-The loader differs from :class:`yaml.SafeLoader` in three ways:
+The loader differs from :class:`yaml.SafeLoader` in these ways:
 
 * a mapping that repeats a key is an error (PyYAML silently keeps the last value);
 * mappings and sequences are returned as :class:`LinedDict` / :class:`LinedList`, which remember
@@ -8,7 +8,10 @@ The loader differs from :class:`yaml.SafeLoader` in three ways:
 * floats in exponent notation without a dot or without an exponent sign (``1e-5``, ``2.5e3``) are
   floats, as in YAML 1.2 (YAML 1.1 reads them as strings);
 * finite decimal floats are :class:`ExactFloat`, which keep the exact rational value of their
-  text (``0.1`` is 1/10, not the nearest double), so that unit conversion rounds only once.
+  text (``0.1`` is 1/10, not the nearest double), so that unit conversion rounds only once;
+* a scalar PyYAML cannot construct (``!!int abc``, ``2001-02-30``, an integer of more than 4300
+  digits) is a :class:`yaml.constructor.ConstructorError` with its position, not a bare
+  ``ValueError`` / ``KeyError`` escaping from PyYAML.
 
 The dumper writes :class:`decimal.Decimal` values as plain floats with all their digits.
 """
@@ -27,6 +30,10 @@ import yaml
 # YAML 1.2 floats in exponent notation that YAML 1.1 (PyYAML) reads as strings: 1e-5, 2.5e3.
 _FLOAT_12 = r"^[-+]?(?:[0-9][0-9_]*(?:\.[0-9_]*)?|\.[0-9_]+)[eE][-+]?[0-9]+$"
 _MERGE_TAG = "tag:yaml.org,2002:merge"
+# Decimal exponents beyond this are not kept exactly (the float is 0 or inf anyway).
+_MAX_EXPONENT = 400
+# What PyYAML's scalar constructors raise on malformed (often explicitly tagged) scalars.
+_CONSTRUCTOR_FAILURES = (ValueError, TypeError, KeyError, AttributeError, OverflowError)
 
 
 class LinedDict(dict):
@@ -63,7 +70,10 @@ def _construct_float(loader: yaml.SafeLoader, node: yaml.Node) -> float:
     if not math.isfinite(value) or ":" in text:
         return value
     try:
-        ratio = Decimal(text).as_integer_ratio()
+        decimal = Decimal(text)
+        if not decimal.is_finite() or abs(decimal.adjusted()) > _MAX_EXPONENT:
+            return value
+        ratio = decimal.as_integer_ratio()
     except (InvalidOperation, ValueError, OverflowError):
         return value
     exact = ExactFloat(value)
@@ -115,8 +125,25 @@ def _construct_seq(loader: yaml.SafeLoader, node: yaml.Node) -> Iterator[LinedLi
 def loader_class() -> type[yaml.SafeLoader]:
     """The loader class (built on first use, so that importing does no work)."""
 
-    class ErrorFileLoader(getattr(yaml, "CSafeLoader", yaml.SafeLoader)):  # libyaml if present
+    # The pure-Python parser on purpose: libyaml's C parser (CSafeLoader) crashes the
+    # interpreter on deeply nested input, where the Python one raises RecursionError.
+    class ErrorFileLoader(yaml.SafeLoader):
         """Safe loader for error files."""
+
+        def construct_object(self, node: yaml.Node, deep: bool = False) -> Any:
+            try:
+                return super().construct_object(node, deep=deep)
+            except _CONSTRUCTOR_FAILURES as exc:
+                shown = ""
+                if isinstance(node, yaml.ScalarNode):
+                    text = str(node.value)
+                    shown = " " + repr(text if len(text) <= 40 else text[:37] + "...")
+                reason = str(exc)
+                reason = reason if len(reason) <= 80 else reason[:77] + "..."
+                raise yaml.constructor.ConstructorError(
+                    None, None, f"cannot read the {node.tag} value{shown}: {reason}",
+                    node.start_mark,
+                ) from None
 
     ErrorFileLoader.add_implicit_resolver(
         "tag:yaml.org,2002:float", re.compile(_FLOAT_12), list("-+0123456789.")
@@ -170,10 +197,21 @@ def load(text: str) -> Any:
         The document (``None`` if empty).
 
     Raises:
-        yaml.YAMLError: If the text is not valid YAML, repeats a key, or holds several documents.
+        yaml.YAMLError: If the text is not valid YAML, repeats a key, holds several documents,
+            or has a scalar that cannot be constructed.
     """
     # loader_class() derives from yaml.SafeLoader: no arbitrary object construction.
-    return yaml.load(text, Loader=loader_class())
+    loader = loader_class()(text)
+    try:
+        return loader.get_single_data()
+    except _CONSTRUCTOR_FAILURES as exc:
+        # PyYAML's scanner lets some of these escape, e.g. chr() of "\U10010000" in a quoted
+        # string; give them the position they were found at.
+        raise yaml.scanner.ScannerError(
+            None, None, f"cannot read the text: {exc}", loader.get_mark()
+        ) from None
+    finally:
+        loader.dispose()
 
 
 def dump(data: Any) -> str:

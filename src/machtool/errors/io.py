@@ -712,19 +712,13 @@ class _Reader:
 # always find a decimal text that reads back to the very same double.
 
 
-def _exact_inverse(factor: float) -> int | None:
-    """``n`` if ``factor`` is the float nearest to ``1/n`` for an integer ``n`` (mm, um, urad)."""
-    inverse = 1.0 / factor
-    if not math.isfinite(inverse) or not inverse.is_integer() or inverse < 1.0:
-        return None
-    count = int(inverse)
-    return count if 1.0 / count == factor else None
-
-
 def _factor_ratio(factor: float) -> tuple[int, int]:
-    """Exact rational SI-per-unit: 1/n for decimal units, else the double's own value."""
-    inverse = _exact_inverse(factor)
-    return (1, inverse) if inverse is not None else float(factor).as_integer_ratio()
+    """Exact rational SI per unit: the value of the factor's shortest decimal text.
+
+    1e-6 [m/um] is 1/10**6 and 0.0254 [m/in] is 127/5000 exactly; for pi/180 [rad/deg] the
+    17-digit decimal is as good as the double itself.
+    """
+    return Decimal(repr(float(factor))).as_integer_ratio()
 
 
 def _ratio(number: float | int) -> tuple[int, int]:

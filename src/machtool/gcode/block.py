@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from enum import Enum
+from typing import Any
 
 from machtool.gcode.modal import FeedMode, ModalState, Motion, Plane
 
@@ -66,6 +67,8 @@ class Block:
     _segs: list[str] | None = field(default=None, repr=False, compare=False)
     # Motion mode the line itself sets when copied verbatim (stated G0..G3), else None.
     _mword: int | None = field(default=None, repr=False, compare=False)
+    # Shape plan of a fast line (see reader.Shape), shared by lines of the same word letters.
+    _plan: Any = field(default=None, repr=False, compare=False)
 
     @property
     def end(self) -> tuple[float, ...]:

@@ -42,6 +42,7 @@ import re
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, replace
 from itertools import chain, islice
+from operator import itemgetter
 
 from machtool.exceptions import AxisValueError, GcodeError, UnsupportedBlockError
 from machtool.gcode.arcs import (
@@ -71,7 +72,42 @@ _MM_PER_INCH = 25.4
 _INCH_RADIUS_TOLERANCE = 0.0002 * _MM_PER_INCH
 
 _MOTIONS = (Motion.RAPID, Motion.LINEAR, Motion.ARC_CW, Motion.ARC_CCW)
-_MOTION_TEXT = {"0": 0, "00": 0, "1": 1, "01": 1, "000": 0, "001": 1}
+_HEAD = itemgetter(0)
+_TAIL = itemgetter(slice(1, None))
+
+
+class Shape:
+    """Plan of a fast line (single-spaced words of axes, F, G0/G1, leading N), shared by all
+    lines with the same word letters in the same order. Hashed by identity.
+
+    Attributes:
+        key: The word letters, e.g. ``"XYZBCF"``.
+        pairs: ``(word index, axis index)`` of the axis words.
+        direct: ``(first, last + 1)`` word indices when the words are all the machine's axes in
+            machine order, else ``None``.
+        f_index: Word index of F, or -1.
+        g_index: Word index of G, or -1.
+    """
+
+    __slots__ = ("direct", "f_index", "g_index", "key", "pairs")
+
+    def __init__(
+        self,
+        key: str,
+        pairs: tuple[tuple[int, int], ...],
+        direct: tuple[int, int] | None,
+        f_index: int,
+        g_index: int,
+    ) -> None:
+        self.key = key
+        self.pairs = pairs
+        self.direct = direct
+        self.f_index = f_index
+        self.g_index = g_index
+
+    def __repr__(self) -> str:
+        return f"Shape({self.key!r})"
+
 
 # G codes (x10, G90.1 -> 901) that machtool interprets, by modal group.
 _G_GROUP: dict[int, str] = {
@@ -290,6 +326,7 @@ class ProgramReader:
         self._pending_tool: int | None = None
         self._snap = ModalState()
         self._started = False
+        self._shapes: dict[str, Shape | None] = {}
         # Passthrough bookkeeping: axes whose value is unknown (bit mask), motion mode unknown,
         # and the line of the last passed-through block that made them so.
         self._all_axes = (1 << len(axes_t)) - 1
@@ -338,119 +375,123 @@ class ProgramReader:
             lines = chain(head, it)
         return self._blocks(lines)
 
+    def _shape(self, key: str) -> Shape | None:
+        """The plan of a fast line whose word letters are ``key`` (``None``: not fast)."""
+        plan = self._shapes.get(key, False)
+        if plan is not False:
+            return plan
+        plan = None
+        if len(set(key)) == len(key) and "N" not in key[1:] and len(self._shapes) < 10_000:
+            pairs = tuple((k, self._ax_index[c]) for k, c in enumerate(key) if c in self._ax_index)
+            nax = len(self.axes)
+            direct = None
+            if len(pairs) == nax and all(
+                vi == pairs[0][0] + ai and ai == j for j, (vi, ai) in enumerate(pairs)
+            ):
+                direct = (pairs[0][0], pairs[0][0] + nax)
+            plan = Shape(key, pairs, direct, key.find("F"), key.find("G"))
+        self._shapes[key] = plan
+        return plan
+
     def _blocks(self, lines: Iterable[str]) -> Iterator[Block]:  # noqa: C901 - hot loop
-        axi = self._ax_index.get
-        motion_text = _MOTION_TEXT.get
         isfinite = math.isfinite
         copy_kind = BlockKind.COPY
         motion_kind = BlockKind.MOTION
         motions = _MOTIONS
-        fast_chars = frozenset("0123456789.+- FGN" + "".join(self.axes))
+        not_fast = re.compile(
+            "[^0-9.+\\- \r\nFGN" + "".join(self.axes) + "]"
+        ).search
+        shapes = self._shapes
+        shape_of = self._shape
+        head = _HEAD
+        tail = _TAIL
         slow = self._slow
         n = 0
         # Local copies of the state used by the fast path; re-read after every slow block.
         pos = self._pos
         motion = self._motion
         feed_raw = self._feed_raw
-        fast_ok, scales, incremental, fscale, snap = self._fast_state()
+        fast_ok, scales, plain, incremental, fscale, snap = self._fast_state()
         feed = None if feed_raw is None else feed_raw * fscale
         for raw in lines:
             n += 1
-            if raw[-1:] == "\n":
-                body = raw[:-2] if raw[-2:-1] == "\r" else raw[:-1]
-            elif raw[-1:] == "\r":
-                body = raw[:-1]
-            else:
-                body = raw
             block = None
-            if fast_ok and fast_chars.issuperset(body):
-                toks = body.split()
-                nt = len(toks)
-                if body.count(" ") == nt - 1:
-                    # Single-space separated words of axes, F, G0/G1, N only.
-                    try:
-                        tgt = None
-                        mask = 0
-                        ftxt = None
-                        mword = None
-                        first = True
-                        for t in toks:
-                            letter = t[0]
-                            i = axi(letter)
-                            if i is not None:
-                                bit = 1 << i
-                                if mask & bit:
-                                    raise ValueError
-                                mask |= bit
-                                if tgt is None:
-                                    tgt = list(pos)
-                                if incremental:
-                                    tgt[i] += float(t[1:]) * scales[i]
+            if fast_ok and not_fast(raw) is None:
+                # Single-space separated words of the machine's axes, F, G0/G1 and a leading N.
+                toks = raw.split()
+                if raw.count(" ") == len(toks) - 1:
+                    key = "".join(map(head, toks))
+                    plan = shapes.get(key, False)
+                    if plan is False:
+                        plan = shape_of(key)
+                    if plan is not None:
+                        try:
+                            vals = list(map(float, map(tail, toks)))
+                        except ValueError:
+                            vals = None
+                        if vals is not None and (len(raw) < 300 or all(map(isfinite, vals))):
+                            m = motion
+                            mword = None
+                            gi = plan.g_index
+                            if gi >= 0:
+                                g = vals[gi]
+                                mword = 0 if g == 0.0 else 1 if g == 1.0 else -1
+                                m = mword
+                            fi = plan.f_index
+                            fv = vals[fi] if fi >= 0 else 0.0
+                            if m is not None and m >= 0 and fv >= 0.0:
+                                if fi >= 0:
+                                    feed_raw = fv
+                                    feed = fv * fscale
+                                pairs = plan.pairs
+                                if pairs:
+                                    direct = plan.direct
+                                    if plain and direct is not None:
+                                        end = tuple(vals[direct[0] : direct[1]])
+                                    else:
+                                        tgt = list(pos)
+                                        if incremental:
+                                            for vi, ai in pairs:
+                                                tgt[ai] += vals[vi] * scales[ai]
+                                        else:
+                                            for vi, ai in pairs:
+                                                tgt[ai] = vals[vi] * scales[ai]
+                                        end = tuple(tgt)
+                                    motion = m
+                                    block = Block(
+                                        n, raw, motion_kind, None, motions[m], pos, (end,), feed,
+                                        snap, toks, None, mword, plan,
+                                    )  # fmt: skip
+                                    pos = end
                                 else:
-                                    tgt[i] = float(t[1:]) * scales[i]
-                            elif letter == "F":
-                                if ftxt is not None:
-                                    raise ValueError
-                                ftxt = t[1:]
-                            elif letter == "G":
-                                m = motion_text(t[1:])
-                                if m is None or mword is not None:
-                                    raise ValueError
-                                mword = m
-                            elif not first or not t[1:].isdigit():  # N
-                                raise ValueError
-                            first = False
-                        if ftxt is not None:
-                            fv = float(ftxt)
-                            if not isfinite(fv) or fv < 0.0:
-                                raise ValueError
-                        else:
-                            fv = None
-                        if tgt is not None:
-                            end = tuple(tgt)
-                            if not isfinite(sum(end)):
-                                raise ValueError
-                            m = motion if mword is None else mword
-                            if m is None:
-                                raise ValueError
-                            if fv is not None:
-                                feed_raw = fv
-                                feed = fv * fscale
-                            motion = m
-                            block = Block(
-                                n, raw, motion_kind, None, motions[m], pos, (end,), feed, snap,
-                                toks, None, mword,
-                            )  # fmt: skip
-                            pos = end
-                        else:
-                            if fv is not None:
-                                feed_raw = fv
-                                feed = fv * fscale
-                            if mword is not None:
-                                motion = mword
-                            block = Block(
-                                n, raw, copy_kind, None, None, pos, (), feed, snap, toks, None,
-                                mword,
-                            )  # fmt: skip
-                    except ValueError:
-                        block = None
+                                    motion = m
+                                    block = Block(
+                                        n, raw, copy_kind, None, None, pos, (), feed, snap, toks,
+                                        None, mword, plan,
+                                    )  # fmt: skip
             if block is None:
                 self._pos = pos
                 self._motion = motion
                 self._feed_raw = feed_raw
+                if raw[-1:] == "\n":
+                    body = raw[:-2] if raw[-2:-1] == "\r" else raw[:-1]
+                elif raw[-1:] == "\r":
+                    body = raw[:-1]
+                else:
+                    body = raw
                 block = slow(n, raw, body)
                 pos = self._pos
                 motion = self._motion
                 feed_raw = self._feed_raw
-                fast_ok, scales, incremental, fscale, snap = self._fast_state()
+                fast_ok, scales, plain, incremental, fscale, snap = self._fast_state()
                 feed = None if feed_raw is None else feed_raw * fscale
             yield block
         self._pos = pos
         self._motion = motion
         self._feed_raw = feed_raw
 
-    def _fast_state(self) -> tuple[bool, tuple[float, ...], bool, float, ModalState]:
-        """State the fast path needs: allowed?, axis scales, G91?, feed scale, snapshot."""
+    def _fast_state(self) -> tuple[bool, tuple[float, ...], bool, bool, float, ModalState]:
+        """State the fast path needs: allowed?, axis scales, G90 mm?, G91?, feed scale, snap."""
         tcp_blocked = (self._tcp_g or self._tcp_m) and not self.options.allow_tcp
         fast_ok = (
             self._cycle is None
@@ -466,7 +507,8 @@ class ProgramReader:
             if self._inch and self._feed_mode is not FeedMode.INVERSE_TIME
             else 1.0
         )
-        return fast_ok, scales, self._incremental, fscale, self._snap
+        plain = not self._inch and not self._incremental
+        return fast_ok, scales, plain, self._incremental, fscale, self._snap
 
     def _feed(self) -> float | None:
         if self._feed_raw is None:

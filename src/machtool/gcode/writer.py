@@ -29,10 +29,10 @@ The writer rewrites as little as possible:
   Euclidean length in axis space ([mm] and [deg] mixed): ``F_i = F · L / L_i``.
 
 Numbers are written with fixed decimals (4 for mm, 5 for inches, 5 for degrees by default),
-never in exponent notation, never as ``-0``; trailing zeros are stripped (optional) but at least
-one digit after the point is kept, or a trailing ``.`` when the replaced word was written that way
-(``90.``). A leading zero is dropped when the replaced word had none (``.75``). A NaN or infinite
-value raises :class:`~machtool.exceptions.GcodeError` naming the line: no NaN reaches a file.
+never in exponent notation, never as ``-0`` (``0.0000``). Trailing zeros are kept by default;
+with ``strip_zeros`` they are stripped, keeping at least one digit after the point, or a trailing
+``.`` when the replaced word was written that way (``90.``); a leading zero is then dropped when
+the replaced word had none (``.75``). A NaN or infinite value raises :class:`~machtool.exceptions.GcodeError` naming the line: no NaN reaches a file.
 
 Open the output stream with ``newline=""`` so that the source line endings are kept.
 """
@@ -42,7 +42,8 @@ from __future__ import annotations
 import math
 from collections.abc import Collection, Sequence
 from dataclasses import dataclass
-from typing import TextIO
+from operator import itemgetter, lt, sub
+from typing import NamedTuple, TextIO
 
 from machtool.exceptions import GcodeError
 from machtool.gcode.block import Block, BlockKind
@@ -66,14 +67,16 @@ class WriterOptions:
         inch_decimals: Decimals of linear axis words and F in inches (G20).
         angle_decimals: Decimals of rotary axis words [deg].
         marker: Comment appended to inserted lines (``""`` for none).
-        strip_zeros: Strip trailing zeros of the fixed decimals (``19.0230`` → ``19.023``).
+        strip_zeros: Strip trailing zeros of the fixed decimals (``19.0230`` → ``19.023``,
+            ``90.00000`` → ``90.`` or ``90.0``); off by default (fixed decimals, as the control's
+            resolution, and faster).
     """
 
     length_decimals: int = 4
     inch_decimals: int = 5
     angle_decimals: int = 5
     marker: str = "(machtool: inserted)"
-    strip_zeros: bool = True
+    strip_zeros: bool = False
 
     def __post_init__(self) -> None:
         for name in ("length_decimals", "inch_decimals", "angle_decimals"):
@@ -130,6 +133,17 @@ def _finish(txt: str, strip: bool, dot: bool, lead: bool) -> str:
         elif txt[:3] == "-0." and len(txt) > 3:
             txt = "-" + txt[2:]
     return txt
+
+
+class _HotPlan(NamedTuple):
+    """Writer-side plan of a reader Shape whose words are all the machine's axes, contiguous."""
+
+    first: int  # word index of the first axis word
+    stop: int  # word index after the last axis word
+    getter: itemgetter  # axis values in word order
+    fmt: str  # "X%.4f Y%.4f ..." in word order
+    near: tuple[float, ...]  # one unit of the last decimal, in word order
+    decimals: tuple[int, ...]  # decimals per axis, machine order
 
 
 def _num_text(word: str) -> tuple[str, str]:
@@ -224,6 +238,12 @@ class ProgramWriter:
         self._out_f: float | None = None  # None: same as the source's
         self._ending = "\n"
         self._sync_from: tuple[float, ...] | None = None
+        self._hot: dict[object, _HotPlan | None] = {}
+        self._hot_ok = False  # written position known, no pending resync, F as the source's
+        self._hot_state: object = None
+        self._hot_state_ok = False
+        self._pos_rounded = True
+        self._nax = len(axes_t)
         self.lines_written = 0
 
     # ------------------------------------------------------------------ public
@@ -231,7 +251,11 @@ class ProgramWriter:
     @property
     def position(self) -> tuple[float, ...] | None:
         """Axis values commanded by the output so far [mm, deg] (``None`` before any motion)."""
-        return None if self._pos is None else tuple(self._pos)
+        if self._pos is None:
+            return None
+        if not self._pos_rounded:
+            return tuple(float(spec % v) for spec, v in zip(self._spec_mm, self._pos))
+        return tuple(self._pos)
 
     def copy(self, block: Block) -> None:
         """Write a block back byte for byte.
@@ -254,6 +278,7 @@ class ProgramWriter:
             self._out_f = None
         if block.kind is BlockKind.UNKNOWN and self._sync_from is None:
             self._sync_from = block.start
+        self._hot_ok = self._sync_from is None and self._out_f is None and self._pos is not None
 
     def motion(
         self,
@@ -280,10 +305,72 @@ class ProgramWriter:
             GcodeError: Not a MOTION block, bad lengths, a NaN or infinite value, or points
                 inserted into a block with M codes that cannot be repeated.
         """
+        if feeds is None and inserted is None and self._hot_ok and len(points) == 1:
+            # Hot path: a single-spaced line of all the machine's axes, G90 mm, one point.
+            plan = block._plan
+            hot = self._hot.get(plan, False) if plan is not None else None
+            if hot is False:
+                hot = self._hot_plan(plan)
+            if hot is not None:
+                state = block.state
+                if state is not self._hot_state:
+                    self._hot_state = state
+                    self._hot_state_ok = (
+                        not state.inch
+                        and not state.incremental
+                        and state.feed_mode is not FeedMode.INVERSE_TIME
+                    )
+                point = points[0]
+                if (
+                    self._hot_state_ok
+                    and block.motion < 2
+                    and (self._out_motion is None or block._mword is not None)
+                    and len(point) == self._nax
+                    and block.kind is BlockKind.MOTION
+                ):
+                    if not isinstance(point, tuple):
+                        point = tuple(point)
+                    end_src = block.points[0]
+                    if point == end_src:
+                        self._write(block.raw)
+                        self.lines_written += 1
+                        self._pos = end_src
+                        self._pos_rounded = True
+                        self._out_motion = None
+                        return
+                    get = hot.getter
+                    nv = get(point)
+                    if not any(map(lt, map(abs, map(sub, nv, get(end_src))), hot.near)):
+                        seg = hot.fmt % nv
+                        if "-0.0" not in seg and "n" not in seg:  # -0, nan, inf
+                            toks = block._toks
+                            raw = block.raw
+                            if raw[-1:] == "\n":
+                                ending = "\r\n" if raw[-2:-1] == "\r" else "\n"
+                            else:
+                                ending = raw[-1:] if raw[-1:] == "\r" else ""
+                            parts = toks[: hot.first]
+                            parts.append(seg)
+                            parts += toks[hot.stop :]
+                            self._write(" ".join(parts) + ending)
+                            self.lines_written += 1
+                            self._pos = point
+                            self._pos_rounded = False
+                            self._out_motion = None
+                            return
+        self._motion_general(block, points, feeds, inserted)
+
+    def _motion_general(
+        self,
+        block: Block,
+        points: Sequence[Sequence[float]],
+        feeds: Sequence[float | None] | None,
+        inserted: Sequence[bool] | None,
+    ) -> None:
         if block.kind is not BlockKind.MOTION:
             raise self._error(block, "the writer was asked to move a block that moves nothing")
         k = len(points)
-        nax = len(self.axes)
+        nax = self._nax
         if k == 0:
             raise self._error(block, "a motion block needs at least one point")
         last = points[-1]
@@ -306,7 +393,13 @@ class ProgramWriter:
                 self._raise_not_finite(block, p)
         if self._pos is None:
             self._pos = list(block.start)
-        elif self._sync_from is not None:
+        elif not self._pos_rounded:
+            # The hot path wrote every axis of the last line with the mm decimals.
+            self._pos = [float(spec % v) for spec, v in zip(self._spec_mm, self._pos)]
+        else:
+            self._pos = list(self._pos)
+        self._pos_rounded = True
+        if self._sync_from is not None:
             # Passed-through blocks were written as in the source: take over the axis values the
             # reader inferred across them.
             pos = self._pos
@@ -320,6 +413,7 @@ class ProgramWriter:
             self._ending = ending
         if block.motion >= 2 and self._arc_unchanged(block, points, feeds):
             self._write_unchanged_arc(block)
+            self._hot_ok = self._out_f is None
             return
         out: list[str] = []
         if k > 1:
@@ -334,8 +428,26 @@ class ProgramWriter:
         for line in out:
             self._write(line)
         self.lines_written += len(out)
+        self._hot_ok = self._out_f is None
 
     # ------------------------------------------------------------------ helpers
+
+    def _hot_plan(self, plan) -> _HotPlan | None:
+        """Writer plan for a reader Shape (None: not eligible for the hot path)."""
+        hot = None
+        pairs = plan.pairs
+        nax = len(self.axes)
+        if len(pairs) == nax and not self._strip:
+            words = [vi for vi, _ in pairs]
+            if words == list(range(words[0], words[0] + nax)):
+                order = [ai for _, ai in pairs]
+                fmt = " ".join(f"{self.axes[ai]}{self._spec_mm[ai]}" for ai in order)
+                near = tuple(self._near_mm[ai] for ai in order)
+                hot = _HotPlan(
+                    words[0], words[0] + nax, itemgetter(*order), fmt, near, self._dec_mm
+                )
+        self._hot[plan] = hot
+        return hot
 
     def _error(self, block: Block, reason: str) -> GcodeError:
         return GcodeError(self.file, block.line, block.text, reason)

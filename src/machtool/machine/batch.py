@@ -148,7 +148,7 @@ class ChainResult:
 def _apply_constant(R: np.ndarray, p: np.ndarray, Rc: np.ndarray, pc: np.ndarray,
                     ) -> tuple[np.ndarray, np.ndarray]:
     if np.any(pc):
-        p = p + R[:, 0] * pc[0] + R[:, 1] * pc[1] + R[:, 2] * pc[2]
+        p = p + np.einsum("ijn,j->in", R, pc)
     if not _is_identity(Rc):
         R = np.matmul(Rc.T, R)  # R[i] (3, N) → Rcᵀ R[i]: R·Rc for each row i
     return R, p
@@ -241,19 +241,14 @@ def joint_twists_at(result: ChainResult, chain: Chain, point: np.ndarray,
 
 def times(A: np.ndarray, B: np.ndarray) -> np.ndarray:
     """``A B`` for stacks of 3×3 matrices (3, 3, N)."""
-    return (A[:, 0][:, None] * B[0][None, :] + A[:, 1][:, None] * B[1][None, :]
-            + A[:, 2][:, None] * B[2][None, :])
+    return np.einsum("ijn,jkn->ikn", A, B)
 
 
 def transpose_times(A: np.ndarray, B: np.ndarray) -> np.ndarray:
     """``Aᵀ B`` for stacks of 3×3 matrices (3, 3, N)."""
-    return (A[0][:, None] * B[0][None, :] + A[1][:, None] * B[1][None, :]
-            + A[2][:, None] * B[2][None, :])
+    return np.einsum("jin,jkn->ikn", A, B)
 
 
 def transpose_apply(A: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """``Aᵀ v`` for stacks: A (3, 3, N), v (3, N) or (3, N, k)."""
-    if v.ndim == 2:
-        return A[0] * v[0] + A[1] * v[1] + A[2] * v[2]
-    return A[0][:, :, None] * v[0][None] + A[1][:, :, None] * v[1][None] \
-        + A[2][:, :, None] * v[2][None]
+    """``Aᵀ v`` for stacks: A (3, 3, N), v (3, N)."""
+    return np.einsum("jin,jn->in", A, v)

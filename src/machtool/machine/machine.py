@@ -95,6 +95,11 @@ class DesiredCutterLocations:
     translation: np.ndarray
     targets: np.ndarray
 
+    @cached_property
+    def translation_in_dcl(self) -> np.ndarray:
+        """``R_Dᵀ p_D`` [m], (3, N): the workpiece origin seen from the DCL, negated."""
+        return batch.transpose_apply(self.rotation, self.translation)
+
     def __len__(self) -> int:
         return self.targets.shape[0]
 
@@ -364,20 +369,24 @@ class Machine:
             p[start:start + q.shape[0]] = batch.transpose_apply(W.R, T.p - W.p).T
         return R, p
 
-    def _error_chunk(self, Q: np.ndarray, dcl: tuple[np.ndarray, np.ndarray],
+    def _error_chunk(self, Q: np.ndarray, dcl: tuple[np.ndarray, np.ndarray, np.ndarray],
                      compiled: _Compiled, record: bool):
+        """Actual chains and the error HTM ``^DCL T_t'`` for one chunk.
+
+        With ``A = R_W R_D`` (the actual DCL orientation in F): ``R_M = Aᵀ R_t`` and
+        ``p_M = Aᵀ (p_t − p_W) − R_Dᵀ p_D``.
+        """
         n = Q.shape[0]
         motion = self._motion_values(Q)
         W = batch.evaluate_chain(compiled.workpiece, self._values(compiled.workpiece, Q, motion),
                                  n, record=record)
         T = batch.evaluate_chain(compiled.tool, self._values(compiled.tool, Q, motion), n,
                                  record=record)
-        RD, pD = dcl
-        RG = batch.transpose_times(W.R, T.R)
-        pG = batch.transpose_apply(W.R, T.p - W.p)
-        RM = batch.transpose_times(RD, RG)
-        pM = batch.transpose_apply(RD, pG - pD)
-        return W, T, RD, RM, pM, motion
+        RD, _, pD_in_dcl = dcl
+        A = batch.times(W.R, RD)
+        RM = batch.transpose_times(A, T.R)
+        pM = batch.transpose_apply(A, T.p - W.p) - pD_in_dcl
+        return W, T, A, RM, pM, motion
 
     def _chunks(self, Q: np.ndarray, targets: np.ndarray | None,
                 dcl: DesiredCutterLocations | None = None):
@@ -394,10 +403,11 @@ class Machine:
             q = Q[start:start + CHUNK]
             if dcl is not None:
                 d = dcl.chunk(start, start + q.shape[0])
-                yield start, q, (d.rotation, d.translation)
+                yield start, q, (d.rotation, d.translation, d.translation_in_dcl)
             else:
                 q0 = q if targets is None else Q0[start:start + CHUNK]
-                yield start, q, self._dcl(q0)
+                RD, pD = self._dcl(q0)
+                yield start, q, (RD, pD, batch.transpose_apply(RD, pD))
 
     def twists(self, Q: np.ndarray, targets: np.ndarray | None = None, *,
                small_angle: bool = False, dcl: DesiredCutterLocations | None = None,
@@ -421,7 +431,7 @@ class Machine:
         return out
 
     def _columns(self, W: batch.ChainResult, T: batch.ChainResult, compiled: _Compiled,
-                 RD: np.ndarray, RM: np.ndarray, motion: list, n: int,
+                 A: np.ndarray, RM: np.ndarray, motion: list, n: int,
                  parameters: Sequence[str]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Exact-twist rpy angles, axis Jacobian and parameter columns for one chunk.
 
@@ -451,7 +461,6 @@ class Machine:
                 add(lin, col, v * coef)
                 if w is not None:
                     add(ang, col, w * coef)
-        A = batch.times(W.R, RD)  # DCL orientation in the world: (R_W R_D); columns use Aᵀ
         rpy = rpy_from_rotations(RM)
         jac = np.zeros((6, n_cols, n))
         for col in range(n_cols):
@@ -494,8 +503,8 @@ class Machine:
         compiled = self._compiled
         for start, q, d in self._chunks(Q, targets, dcl):
             n = q.shape[0]
-            W, T, RD, RM, pM, motion = self._error_chunk(q, d, compiled, record=True)
-            rpy, jac, _ = self._columns(W, T, compiled, RD, RM, motion, n, ())
+            W, T, A, RM, pM, motion = self._error_chunk(q, d, compiled, record=True)
+            rpy, jac, _ = self._columns(W, T, compiled, A, RM, motion, n, ())
             twists[start:start + n, :3] = pM.T
             twists[start:start + n, 3:] = rpy.T
             jacobians[:, :, start:start + n] = jac
@@ -509,8 +518,8 @@ class Machine:
         out = np.empty((Q.shape[0], 6, len(names)))
         for start, q, d in self._chunks(Q, None):
             n = q.shape[0]
-            W, T, RD, RM, _pM, motion = self._error_chunk(q, d, compiled, record=True)
-            _, _, cols = self._columns(W, T, compiled, RD, RM, motion, n, names)
+            W, T, A, RM, _pM, motion = self._error_chunk(q, d, compiled, record=True)
+            _, _, cols = self._columns(W, T, compiled, A, RM, motion, n, names)
             out[start:start + n] = np.moveaxis(cols, 2, 0)
         return out
 
@@ -573,7 +582,7 @@ class Machine:
                 lin, _ = batch.joint_twists_at(result, chain, T.p)
                 for joint, v in zip(chain.joints, lin, strict=True):
                     J[:, :, joint.axis_index] += sign * v
-            JW = np.moveaxis(batch.transpose_apply(W.R, J), 1, 0)[:, :, linear]  # (N, 3, 3)
+            JW = np.einsum("jin,jnk->nik", W.R, J)[:, :, linear]  # (N, 3, 3) in W
             Q[:, linear] -= np.linalg.solve(JW, residual[:, :, None])[:, :, 0]
         else:
             raise AxisValueError(str(points), "inverse kinematics did not converge")
