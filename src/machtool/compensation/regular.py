@@ -105,16 +105,17 @@ def compensate(
     tolerance_length: float = 1e-12,
     tolerance_angle: float = 1e-9,
     max_iterations: int = 12,
-    jacobian_updates: int = 2,
+    jacobian_updates: int | None = None,
 ) -> CompensationResult:
     """Regular compensation of axis commands (Eq. 3-17, iterated as in Fig. 3-3).
 
-    Iteration ``k`` evaluates the twist at the current commands and proposes the update
-    ``−J⁺ τv``; a point whose proposed update is below the tolerance has converged and keeps its
-    current commands, so ``after`` is the exact twist there. The Jacobian is re-evaluated for the
-    first ``jacobian_updates`` iterations and then kept (a chord step): after two Gauss–Newton
-    updates it differs from the one at the solution by the square of the error (≈1e-8
-    relative), which changes neither the limit nor the tolerance reached.
+    Iteration ``k`` evaluates the twist and the Jacobian at the current commands and proposes
+    the update ``−J⁺ τv``; a point whose proposed update is below the tolerance has converged and
+    keeps its current commands, so ``after`` is the exact twist there. With errors of ~100 µm
+    this takes three evaluations (two updates). ``jacobian_updates`` can freeze the Jacobian
+    after that many iterations (a chord method, cheaper per iteration): since five axes cannot
+    cancel all six twist components, the chord limit leaves the residual orthogonal to the old
+    Jacobian's range, ~1e-11 rad away from the Gauss–Newton limit at 100 µrad errors.
 
     Args:
         machine: The actual machine (its errors are what is compensated).
@@ -123,8 +124,8 @@ def compensate(
             (default 1e-12 m = 1e-9 mm).
         tolerance_angle: ... and every rotary-axis update below this [rad] (default 1e-9).
         max_iterations: Iteration cap; points still moving then have ``converged`` False.
-        jacobian_updates: Iterations that re-evaluate the Jacobian (≥ 1; a large value gives
-            plain Gauss–Newton).
+        jacobian_updates: Iterations that re-evaluate the Jacobian (≥ 1); None (default) for
+            plain Gauss–Newton, every iteration.
 
     Returns:
         The corrected commands with their diagnostics (``iterations`` counts the updates
@@ -132,6 +133,8 @@ def compensate(
     """
     Q0 = np.atleast_2d(np.asarray(targets, dtype=float))
     n = Q0.shape[0]
+    if jacobian_updates is None:
+        jacobian_updates = max_iterations + 1
     dcl = machine.desired_cutter_locations(Q0)
     tolerance = np.where(machine.rotary, tolerance_angle, tolerance_length)
     Q = Q0.copy()

@@ -33,7 +33,7 @@ _MERGE_TAG = "tag:yaml.org,2002:merge"
 # Decimal exponents beyond this are not kept exactly (the float is 0 or inf anyway).
 _MAX_EXPONENT = 400
 # What PyYAML's scalar constructors raise on malformed (often explicitly tagged) scalars.
-_CONSTRUCTOR_FAILURES = (ValueError, TypeError, KeyError, AttributeError, OverflowError)
+_CONSTRUCTOR_FAILURES = (ValueError, TypeError, LookupError, AttributeError, OverflowError)
 
 
 class LinedDict(dict):

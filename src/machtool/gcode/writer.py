@@ -315,11 +315,7 @@ class ProgramWriter:
                 state = block.state
                 if state is not self._hot_state:
                     self._hot_state = state
-                    self._hot_state_ok = (
-                        not state.inch
-                        and not state.incremental
-                        and state.feed_mode is not FeedMode.INVERSE_TIME
-                    )
+                    self._hot_state_ok = not state.inch and not state.incremental
                 point = points[0]
                 if (
                     self._hot_state_ok

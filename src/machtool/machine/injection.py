@@ -111,7 +111,8 @@ def _rebuild(
 
 def _write(robot: yourdfpy.Robot) -> str:
     urdf = yourdfpy.URDF(robot=robot, build_scene_graph=False, load_meshes=False)
-    return urdf.write_xml_string()
+    # yourdfpy returns bytes (lxml); machtool's URDFs are text.
+    return urdf.write_xml_string().decode("utf-8")
 
 
 def injected_robot(
