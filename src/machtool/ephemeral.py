@@ -799,40 +799,60 @@ def _write_report(path: Path, rep: _Report, summary: EphemeralSummary,
         iterations = np.concatenate(rep.iterations)
         program_nominal = np.concatenate(rep.program_nominal)
         program_compensated = np.concatenate(rep.program_compensated)
-        for i in range(len(lines)):
+        # Whole-array conversions first: iterating numpy rows costs microseconds a value.
+        rows = zip(lines.tolist(), inserted.tolist(), nominal.tolist(), compensated.tolist(),
+                   before.tolist(), after.tolist(), iterations.tolist(),
+                   program_nominal.tolist(), program_compensated.tolist(), strict=True)
+        for line, ins, nom, comp, bef, aft, its, pnom, pcomp in rows:
             point = {
-                "line": int(lines[i]), "inserted": bool(inserted[i]),
-                "nominal": dict(zip(names, map(float, nominal[i]), strict=True)),
-                "compensated": dict(zip(names, map(float, compensated[i]), strict=True)),
-                "before": dict(zip(TWIST_NAMES, map(float, before[i]), strict=True)),
-                "after": dict(zip(TWIST_NAMES, map(float, after[i]), strict=True)),
-                "iterations": int(iterations[i]),
+                "line": line, "inserted": ins,
+                "nominal": dict(zip(names, nom, strict=True)),
+                "compensated": dict(zip(names, comp, strict=True)),
+                "before": dict(zip(TWIST_NAMES, bef, strict=True)),
+                "after": dict(zip(TWIST_NAMES, aft, strict=True)),
+                "iterations": its,
             }
             if tcp:
-                point["program_nominal"] = dict(zip(names, map(float, program_nominal[i]),
-                                                    strict=True))
-                point["program_compensated"] = dict(
-                    zip(names, map(float, program_compensated[i]), strict=True))
+                point["program_nominal"] = dict(zip(names, pnom, strict=True))
+                point["program_compensated"] = dict(zip(names, pcomp, strict=True))
             points.append(point)
-    document = {"units": {"length": "um", "angle": "urad", "axes": "mm, deg"},
-                "program_frame": compensator.options.program_frame.value,
-                "summary": summary.as_dict(), "points": points}
-    write_json_atomically(path, document)
+    header = {"units": {"length": "um", "angle": "urad", "axes": "mm, deg"},
+              "program_frame": compensator.options.program_frame.value,
+              "summary": summary.as_dict()}
+    _write_atomically(path, _json_lines(header, "points", points))
 
 
-def write_json_atomically(path: Path, document: object) -> None:
-    """Write JSON to a temporary file in the same directory, then rename it into place."""
+def _json_lines(header: dict, key: str, items: list) -> Iterator[str]:
+    """A JSON object ``header`` plus ``key: items``, one item per line.
+
+    ``json.dump`` with ``indent`` uses the pure-Python encoder (seconds for 100k points); each
+    item encoded with the C encoder keeps the file both readable and fast to write.
+    """
+    head = json.dumps(header, allow_nan=False)
+    yield head[:-1] + f", {json.dumps(key)}: [\n"
+    for i, item in enumerate(items):
+        yield ("," if i else "") + json.dumps(item, allow_nan=False) + "\n"
+    yield "]}\n"
+
+
+def _write_atomically(path: Path, pieces: Iterator[str]) -> None:
+    """Write text to a temporary file in the same directory, then rename it into place."""
     path.parent.mkdir(parents=True, exist_ok=True)
     handle = tempfile.NamedTemporaryFile("w", dir=path.parent, prefix=f".{path.name}.",
                                          suffix=".tmp", delete=False, encoding="utf-8")
     try:
         with handle:
-            json.dump(document, handle, indent=1, allow_nan=False)
+            handle.writelines(pieces)
         os.replace(handle.name, path)
     except BaseException:
         with contextlib.suppress(FileNotFoundError):
             os.unlink(handle.name)
         raise
+
+
+def write_json_atomically(path: Path, document: object) -> None:
+    """Write JSON to a temporary file in the same directory, then rename it into place."""
+    _write_atomically(Path(path), iter([json.dumps(document, indent=1, allow_nan=False)]))
 
 
 __all__ = [
