@@ -42,7 +42,7 @@ import numpy as np
 
 from machtool.compensation import compensate
 from machtool.errors.errorset import ErrorSet
-from machtool.exceptions import CompensationError, GcodeError
+from machtool.exceptions import CompensationError, GcodeError, OutputFileError
 from machtool.gcode import (
     Block,
     BlockKind,
@@ -113,7 +113,8 @@ class EphemeralSummary:
         blocks: Source lines read.
         motion_blocks: Blocks that move an axis.
         points: Points compensated (block end points and inserted points).
-        inserted: Inserted intermediate points (including arc points).
+        inserted: Intermediate points inserted along long feed moves.
+        arc_points: Intermediate chord ends of linearised arcs.
         passthrough: (line, reason) of unsupported blocks copied uncompensated.
         max_before_length: Largest |(EXV, EYV, EZV)| before compensation [m].
         max_before_angle: Largest |(EAV, EBV, ECV)| before [rad].
@@ -132,6 +133,7 @@ class EphemeralSummary:
     motion_blocks: int = 0
     points: int = 0
     inserted: int = 0
+    arc_points: int = 0
     passthrough: list[tuple[int, str]] = field(default_factory=list)
     max_before_length: float = 0.0
     max_before_angle: float = 0.0
@@ -147,7 +149,7 @@ class EphemeralSummary:
         return {
             "source": self.source, "output": self.output, "blocks": self.blocks,
             "motion_blocks": self.motion_blocks, "points_compensated": self.points,
-            "points_inserted": self.inserted,
+            "points_inserted": self.inserted, "arc_points": self.arc_points,
             "uncompensated_blocks": [{"line": n, "reason": r} for n, r in self.passthrough],
             "max_error_before": {"length": self.max_before_length * UM_PER_M,
                                  "angle": self.max_before_angle * URAD_PER_RAD},
@@ -282,7 +284,10 @@ class _Compensator:
                     int(lines[i]), f"compensated {axis.name} = {compensated[i, k] * scale:.6g} "
                     f"{unit} leaves the axis limits",
                     f"{axis.name} in [{axis.lower * scale:g}, {axis.upper * scale:g}] {unit}")
-        out = self.program_of(machine, compensated)
+        # The program value plus the correction, not a round trip through SI units: a zero
+        # correction gives back exactly the program's numbers.
+        out = program + (self.program_of(machine, compensated)
+                         - self.program_of(machine, result.nominal))
         if not np.all(np.isfinite(out)):
             i = int(np.flatnonzero(~np.all(np.isfinite(out), axis=1))[0])
             raise CompensationError(int(lines[i]), "the compensated program value is not finite")
@@ -319,8 +324,12 @@ class _KnownAxes:
         self.reader = reader
 
     def known(self, block: Block) -> bool:
-        """Update with a MOTION block; True if its pose is fully known."""
-        if self.missing:
+        """Update with a MOTION block; True if its pose is fully known.
+
+        Only absolute words (G90, or G53 machine coordinates) make an axis known: an increment
+        from an unknown position is still unknown.
+        """
+        if self.missing and not block.incremental:
             text, _ = split_line_ending(block.raw)
             lexed = lex_line(text, dialect=self.reader.dialect, file=self.reader.file,
                              line=block.line)
@@ -380,6 +389,8 @@ class _ChunkOutput:
         after: Twist after [m, rad], (M, 6).
         iterations: Updates per point, (M,).
         unconverged: Points not converged.
+        split_points: Points inserted by splitting long feed moves (the other inserted points
+            are chord ends of linearised arcs).
     """
 
     program: np.ndarray
@@ -393,6 +404,7 @@ class _ChunkOutput:
     after: np.ndarray
     iterations: np.ndarray
     unconverged: int
+    split_points: int = 0
 
 
 def _chunk_input(motion_blocks: Sequence[Block], options: EphemeralOptions, n_axes: int
@@ -440,8 +452,9 @@ def _chunk_input(motion_blocks: Sequence[Block], options: EphemeralOptions, n_ax
 
 
 def _split(compensator: _Compensator, data: _ChunkInput
-           ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Points to compensate: (program (M, n), point_block (M,), inserted (M,), feeds (M,))."""
+           ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, int]:
+    """Points to compensate: (program (M, n), point_block (M,), inserted (M,), feeds (M,),
+    number of points inserted by splitting)."""
     options = compensator.options
     lengths = np.zeros(len(data.ends))
     tools = data.tools[data.segment_block]
@@ -492,18 +505,18 @@ def _split(compensator: _Compensator, data: _ChunkInput
         feeds[g93] = block_feed[g93] / share[g93]
     other = ~data.inverse_time[point_block] & inserted & ~np.isnan(block_feed)
     feeds[other] = block_feed[other]
-    return program, point_block, inserted, feeds
+    return program, point_block, inserted, feeds, total - len(data.ends)
 
 
 def _compensate_chunk(compensator: _Compensator, data: _ChunkInput) -> _ChunkOutput:
     """Split, compensate and check the points of one chunk (runs in a worker process)."""
-    program, point_block, inserted, feeds = _split(compensator, data)
+    program, point_block, inserted, feeds, split_points = _split(compensator, data)
     n = len(program)
     out = _ChunkOutput(
         program=np.empty_like(program), point_block=point_block, inserted=inserted,
         feeds=feeds, nominal_program=program, nominal=np.empty_like(program),
         compensated=np.empty_like(program), before=np.empty((n, 6)), after=np.empty((n, 6)),
-        iterations=np.empty(n, dtype=int), unconverged=0)
+        iterations=np.empty(n, dtype=int), unconverged=0, split_points=split_points)
     tools = data.tools[point_block]
     lines = data.lines[point_block]
     for tool in np.unique(tools):
@@ -563,7 +576,8 @@ def _write_chunk(chunk: Sequence[Block], result: _ChunkOutput | None, writer: Pr
         return
     summary.motion_blocks += index
     summary.points += len(result.program)
-    summary.inserted += int(np.count_nonzero(result.inserted))
+    summary.inserted += result.split_points
+    summary.arc_points += int(np.count_nonzero(result.inserted)) - result.split_points
     summary.unconverged += result.unconverged
     norms = (np.linalg.norm(result.before[:, :3], axis=1), np.linalg.norm(result.before[:, 3:],
              axis=1), np.linalg.norm(result.after[:, :3], axis=1),
@@ -685,14 +699,24 @@ def compensate_program(
         reader_options = _replace(reader_options, allow_tcp=True)
     summary = EphemeralSummary(str(source), str(output))
     rep = _Report() if report is not None else None
-    bar = _progress_bar(source, progress)
-    output.parent.mkdir(parents=True, exist_ok=True)
-    handle = tempfile.NamedTemporaryFile(
-        "w", dir=output.parent, prefix=f".{output.name}.", suffix=".tmp", delete=False,
-        newline="", encoding="utf-8")
+    if output.is_dir():
+        raise OutputFileError(str(output), "it is a directory; give a file name with -o")
     try:
-        with handle, open(source, encoding="utf-8", errors="surrogateescape",
-                          newline="") as stream:
+        output.parent.mkdir(parents=True, exist_ok=True)
+        handle = tempfile.NamedTemporaryFile(
+            "w", dir=output.parent, prefix=f".{output.name}.", suffix=".tmp", delete=False,
+            newline="", encoding="utf-8")
+    except OSError as error:
+        raise OutputFileError(str(output), error.strerror or str(error)) from error
+    bar = _progress_bar(source, progress)
+    try:
+        stream = open(source, encoding="utf-8", errors="surrogateescape", newline="")
+    except OSError as error:
+        handle.close()
+        os.unlink(handle.name)
+        raise GcodeError(str(source), 0, "", f"cannot read: {error.strerror}") from error
+    try:
+        with handle, stream:
             reader = ProgramReader(_ByteCounter(stream, bar.update if bar else None),
                                    axes=compensator.axis_names, file=str(source),
                                    options=reader_options)
@@ -721,7 +745,10 @@ def compensate_program(
         summary.seconds = time.perf_counter() - started
         if rep is not None and report is not None:
             _write_report(Path(report), rep, summary, compensator)
-        os.replace(handle.name, output)
+        try:
+            os.replace(handle.name, output)
+        except OSError as error:
+            raise OutputFileError(str(output), error.strerror or str(error)) from error
     except BaseException:
         with contextlib.suppress(FileNotFoundError):
             os.unlink(handle.name)
@@ -836,14 +863,26 @@ def _json_lines(header: dict, key: str, items: list) -> Iterator[str]:
 
 
 def _write_atomically(path: Path, pieces: Iterator[str]) -> None:
-    """Write text to a temporary file in the same directory, then rename it into place."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    handle = tempfile.NamedTemporaryFile("w", dir=path.parent, prefix=f".{path.name}.",
-                                         suffix=".tmp", delete=False, encoding="utf-8")
+    """Write text to a temporary file in the same directory, then rename it into place.
+
+    Raises:
+        OutputFileError: If the file cannot be written.
+    """
+    if path.is_dir():
+        raise OutputFileError(str(path), "it is a directory; give a file name")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        handle = tempfile.NamedTemporaryFile("w", dir=path.parent, prefix=f".{path.name}.",
+                                             suffix=".tmp", delete=False, encoding="utf-8")
+    except OSError as error:
+        raise OutputFileError(str(path), error.strerror or str(error)) from error
     try:
         with handle:
             handle.writelines(pieces)
-        os.replace(handle.name, path)
+        try:
+            os.replace(handle.name, path)
+        except OSError as error:
+            raise OutputFileError(str(path), error.strerror or str(error)) from error
     except BaseException:
         with contextlib.suppress(FileNotFoundError):
             os.unlink(handle.name)

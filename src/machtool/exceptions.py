@@ -137,6 +137,20 @@ class CompensationError(MachtoolError):
         super().__init__(message)
 
 
+class OutputFileError(MachtoolError):
+    """An output file cannot be written.
+
+    Attributes:
+        file: The output path.
+        reason: What is wrong.
+    """
+
+    def __init__(self, file: str, reason: str) -> None:
+        self.file = str(file)
+        self.reason = reason
+        super().__init__(f"{self.file}: cannot write the output: {reason}")
+
+
 class OptionalDependencyError(MachtoolError):
     """An optional extra is needed and not installed.
 

@@ -169,7 +169,8 @@ def run_compensate(args: argparse.Namespace) -> int:
               f"program frame {options.program_frame.value}")
         print(f"  blocks read     {summary.blocks} ({summary.motion_blocks} move axes, "
               f"{len(summary.passthrough)} passed through uncompensated)")
-        print(f"  points          {summary.points} compensated, {summary.inserted} inserted")
+        print(f"  points          {summary.points} compensated, {summary.inserted} inserted "
+              f"along long moves, {summary.arc_points} arc chord points")
         print(f"  max |error|     before {before['length']:.3f} µm, {before['angle']:.3f} µrad")
         print(f"                  after  {after['length']:.6f} µm, {after['angle']:.3f} µrad "
               "(the angular part that remains is the rotation the rotary axes cannot produce)")

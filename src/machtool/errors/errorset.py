@@ -82,6 +82,12 @@ class ErrorSet:
     def __hash__(self) -> int:
         return hash((frozenset(self.link_errors.items()), frozenset(self.error_motions.items())))
 
+    def __reduce__(self) -> tuple:
+        # mappingproxy does not pickle; rebuild from plain dicts (sets cross process boundaries).
+        return (
+            ErrorSet, (dict(self.link_errors), dict(self.error_motions), self.source)
+        )
+
     @classmethod
     def zero(cls) -> ErrorSet:
         """The error-free (nominal) machine: no link errors, no error motions."""

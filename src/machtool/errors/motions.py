@@ -304,6 +304,10 @@ class TableMotion(ErrorMotion):
             ("table", self.axis, self.periodic, self.positions.tobytes(), self.values.tobytes())
         )
 
+    def __reduce__(self) -> tuple:
+        # Rebuilt through the constructor: validated, read-only arrays after unpickling too.
+        return (TableMotion, (self.axis, self.positions, self.values, self.periodic))
+
 
 def _one_turn(
     axis: str, positions: np.ndarray, values: np.ndarray
@@ -430,3 +434,7 @@ class PolynomialMotion(ErrorMotion):
 
     def __hash__(self) -> int:
         return hash(("polynomial", self.axis, self.periodic, self.coefficients.tobytes()))
+
+    def __reduce__(self) -> tuple:
+        # Rebuilt through the constructor: validated, read-only arrays after unpickling too.
+        return (PolynomialMotion, (self.axis, self.coefficients, self.periodic))

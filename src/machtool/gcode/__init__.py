@@ -52,4 +52,5 @@ __all__ = [
     "lex_line",
     "linearise_arc",
     "segments_for_tolerance",
+    "split_line_ending",
 ]

@@ -55,7 +55,9 @@ _OWORD_KEYWORDS = frozenset(
     }
 )  # fmt: skip
 
-_BLANK = " \t\x00\x01\x02\x03\x04\x05\x06\x07\x08\x0b\x0c\x0e\x0f\x10\x11\x12\x13\x14\x15\x16\x17\x18\x19\x1a\x1b\x1c\x1d\x1e\x1f\x7f\u00a0\ufeff"  # noqa: E501
+_BLANK = " \t" + "".join(map(chr, range(32))).replace("\n", "").replace("\r", "") + (
+    "\x7f\u00a0\ufeff"
+)
 
 _TOKEN = re.compile(
     r"(?P<blank>[ \t\x00-\x08\x0b-\x1f\x7f\u00a0\ufeff]+)"

@@ -280,7 +280,8 @@ class ProgramReader:
             raise AxisValueError(repr(tuple(axes)), "the machine needs at least one axis")
         for a in axes_t:
             if a not in AXIS_LETTERS:
-                raise AxisValueError(a, f"not an axis letter (valid: {' '.join(sorted(AXIS_LETTERS))})")
+                valid = " ".join(sorted(AXIS_LETTERS))
+                raise AxisValueError(a, f"not an axis letter (valid: {valid})")
         if len(set(axes_t)) != len(axes_t):
             raise AxisValueError(" ".join(axes_t), "axis letters must be distinct")
         self._lines = lines
@@ -327,6 +328,7 @@ class ProgramReader:
         self._snap = ModalState()
         self._started = False
         self._shapes: dict[str, Shape | None] = {}
+        self._fast_letters = frozenset("FGN").union(axes_t)
         # Passthrough bookkeeping: axes whose value is unknown (bit mask), motion mode unknown,
         # and the line of the last passed-through block that made them so.
         self._all_axes = (1 << len(axes_t)) - 1
@@ -381,7 +383,13 @@ class ProgramReader:
         if plan is not False:
             return plan
         plan = None
-        if len(set(key)) == len(key) and "N" not in key[1:] and len(self._shapes) < 10_000:
+        letters = set(key)
+        if (
+            len(letters) == len(key)
+            and letters <= self._fast_letters
+            and "N" not in key[1:]
+            and len(self._shapes) < 10_000
+        ):
             pairs = tuple((k, self._ax_index[c]) for k, c in enumerate(key) if c in self._ax_index)
             nax = len(self.axes)
             direct = None
@@ -393,14 +401,11 @@ class ProgramReader:
         self._shapes[key] = plan
         return plan
 
-    def _blocks(self, lines: Iterable[str]) -> Iterator[Block]:  # noqa: C901 - hot loop
+    def _blocks(self, lines: Iterable[str]) -> Iterator[Block]:
         isfinite = math.isfinite
         copy_kind = BlockKind.COPY
         motion_kind = BlockKind.MOTION
         motions = _MOTIONS
-        not_fast = re.compile(
-            "[^0-9.+\\- \r\nFGN" + "".join(self.axes) + "]"
-        ).search
         shapes = self._shapes
         shape_of = self._shape
         head = _HEAD
@@ -416,8 +421,11 @@ class ProgramReader:
         for raw in lines:
             n += 1
             block = None
-            if fast_ok and not_fast(raw) is None:
-                # Single-space separated words of the machine's axes, F, G0/G1 and a leading N.
+            if fast_ok and raw.isascii() and "e" not in raw and "E" not in raw and "_" not in raw:
+                # Single-space separated words of the machine's axes, F, G0/G1 and a leading N
+                # (the shape admits only those letters; float() rejects anything but a decimal
+                # number once exponents, underscores and non-ASCII digits are excluded, and
+                # nan/inf are caught by the finiteness check).
                 toks = raw.split()
                 if raw.count(" ") == len(toks) - 1:
                     key = "".join(map(head, toks))
@@ -429,7 +437,7 @@ class ProgramReader:
                             vals = list(map(float, map(tail, toks)))
                         except ValueError:
                             vals = None
-                        if vals is not None and (len(raw) < 300 or all(map(isfinite, vals))):
+                        if vals is not None and isfinite(sum(vals)):
                             m = motion
                             mword = None
                             gi = plan.g_index
@@ -597,7 +605,7 @@ class ProgramReader:
 
     # ------------------------------------------------------------------ interpretation
 
-    def _interpret(  # noqa: C901, PLR0912, PLR0915 - one G-code block, many cases
+    def _interpret(
         self,
         n: int,
         raw: str,
@@ -625,7 +633,7 @@ class ProgramReader:
         mcodes: list[int] = []
         params: dict[str, float] = {}
         axis_words: dict[int, float] = {}
-        for k, (letter, t) in enumerate(zip(letters, numbers)):
+        for k, (letter, t) in enumerate(zip(letters, numbers, strict=True)):
             if letter == "G":
                 v = number(t, "G")
                 code = round(v * 10)

@@ -4,7 +4,8 @@ The writer rewrites as little as possible:
 
 - Blocks that move nothing are written back byte for byte (:meth:`ProgramWriter.copy`).
 - A motion block keeps its N number, comments, word order and spacing; only the numeric text of
-  axis words changes. A word whose new value, formatted, equals the original number keeps its
+  axis words changes. A word whose new value is within 1e-9 [mm, deg] of the source's (unit
+  round trips move values by a few ulps) or, formatted, equals the original number keeps its
   original text, so a program written with zero corrections is byte-identical to its source.
   Axes the block omitted but whose output value changed are appended after its last axis word, in
   machine order.
@@ -32,7 +33,8 @@ Numbers are written with fixed decimals (4 for mm, 5 for inches, 5 for degrees b
 never in exponent notation, never as ``-0`` (``0.0000``). Trailing zeros are kept by default;
 with ``strip_zeros`` they are stripped, keeping at least one digit after the point, or a trailing
 ``.`` when the replaced word was written that way (``90.``); a leading zero is then dropped when
-the replaced word had none (``.75``). A NaN or infinite value raises :class:`~machtool.exceptions.GcodeError` naming the line: no NaN reaches a file.
+the replaced word had none (``.75``). A NaN or infinite value raises
+:class:`~machtool.exceptions.GcodeError` naming the line: no NaN reaches a file.
 
 Open the output stream with ``newline=""`` so that the source line endings are kept.
 """
@@ -53,6 +55,9 @@ from machtool.gcode.reader import AXIS_LETTERS, ROTARY_LETTERS
 __all__ = ["ProgramWriter", "WriterOptions", "format_number"]
 
 _MM_PER_INCH = 25.4
+#: Values closer than this to the source's [mm, deg] count as unchanged (unit round trips move
+#: a value by a few ulps; a picometre is far below any control's resolution).
+_SAME = 1e-9
 _MOTION_G = frozenset({0.0, 1.0, 2.0, 3.0})
 _PREFIX_M = frozenset({3, 4, 5, 7, 8, 9})
 _AFTER_MOTION_M = frozenset({0, 1, 2, 30, 60})
@@ -93,7 +98,7 @@ def format_number(
     value: float,
     decimals: int,
     *,
-    strip_zeros: bool = True,
+    strip_zeros: bool = False,
     trailing_dot: bool = False,
     leading_zero: bool = True,
 ) -> str:
@@ -115,7 +120,7 @@ def format_number(
     """
     if not math.isfinite(value):
         raise GcodeError("<writer>", 0, repr(value), "value is not finite")
-    return _finish("%.*f" % (decimals, value), strip_zeros, trailing_dot, leading_zero)
+    return _finish(f"{value:.{decimals}f}", strip_zeros, trailing_dot, leading_zero)
 
 
 def _finish(txt: str, strip: bool, dot: bool, lead: bool) -> str:
@@ -236,6 +241,7 @@ class ProgramWriter:
         self._pos: list[float] | None = None
         self._out_motion: int | None = None  # None: same as the source's
         self._out_f: float | None = None  # None: same as the source's
+        self._src_f: float | None = None  # the source's F after the last block written
         self._ending = "\n"
         self._sync_from: tuple[float, ...] | None = None
         self._hot: dict[object, _HotPlan | None] = {}
@@ -254,15 +260,17 @@ class ProgramWriter:
         if self._pos is None:
             return None
         if not self._pos_rounded:
-            return tuple(float(spec % v) for spec, v in zip(self._spec_mm, self._pos))
+            specs = self._spec_mm
+            return tuple(float(spec % v) for spec, v in zip(specs, self._pos, strict=True))
         return tuple(self._pos)
 
     def copy(self, block: Block) -> None:
         """Write a block back byte for byte.
 
         After UNKNOWN (passed-through) blocks the written position takes over, at the next motion
-        block, the axis values the reader inferred across them. A MOTION block is written as :meth:`motion` with its own points, which is byte for byte
-        unless earlier rewriting changed the modal motion the block relies on.
+        block, the axis values the reader inferred across them. A MOTION block is written as
+        :meth:`motion` with its own points, which is byte for byte unless earlier rewriting
+        changed the modal motion the block relies on.
         """
         if block.kind is BlockKind.MOTION:
             self.motion(block, block.points)
@@ -278,6 +286,7 @@ class ProgramWriter:
             self._out_f = None
         if block.kind is BlockKind.UNKNOWN and self._sync_from is None:
             self._sync_from = block.start
+        self._src_f = block.feed
         self._hot_ok = self._sync_from is None and self._out_f is None and self._pos is not None
 
     def motion(
@@ -305,7 +314,7 @@ class ProgramWriter:
             GcodeError: Not a MOTION block, bad lengths, a NaN or infinite value, or points
                 inserted into a block with M codes that cannot be repeated.
         """
-        if feeds is None and inserted is None and self._hot_ok and len(points) == 1:
+        if feeds is None and self._hot_ok and len(points) == 1:
             # Hot path: a single-spaced line of all the machine's axes, G90 mm, one point.
             plan = block._plan
             hot = self._hot.get(plan, False) if plan is not None else None
@@ -333,6 +342,7 @@ class ProgramWriter:
                         self._pos = end_src
                         self._pos_rounded = True
                         self._out_motion = None
+                        self._src_f = block.feed
                         return
                     get = hot.getter
                     nv = get(point)
@@ -353,6 +363,7 @@ class ProgramWriter:
                             self._pos = point
                             self._pos_rounded = False
                             self._out_motion = None
+                            self._src_f = block.feed
                             return
         self._motion_general(block, points, feeds, inserted)
 
@@ -391,7 +402,8 @@ class ProgramWriter:
             self._pos = list(block.start)
         elif not self._pos_rounded:
             # The hot path wrote every axis of the last line with the mm decimals.
-            self._pos = [float(spec % v) for spec, v in zip(self._spec_mm, self._pos)]
+            specs = self._spec_mm
+            self._pos = [float(spec % v) for spec, v in zip(specs, self._pos, strict=True)]
         else:
             self._pos = list(self._pos)
         self._pos_rounded = True
@@ -399,7 +411,7 @@ class ProgramWriter:
             # Passed-through blocks were written as in the source: take over the axis values the
             # reader inferred across them.
             pos = self._pos
-            for i, (a, b) in enumerate(zip(self._sync_from, block.start)):
+            for i, (a, b) in enumerate(zip(self._sync_from, block.start, strict=True)):
                 if a != b:
                     pos[i] = b
         self._sync_from = None
@@ -410,6 +422,7 @@ class ProgramWriter:
         if block.motion >= 2 and self._arc_unchanged(block, points, feeds):
             self._write_unchanged_arc(block)
             self._hot_ok = self._out_f is None
+            self._src_f = block.feed
             return
         out: list[str] = []
         if k > 1:
@@ -425,6 +438,7 @@ class ProgramWriter:
             self._write(line)
         self.lines_written += len(out)
         self._hot_ok = self._out_f is None
+        self._src_f = block.feed
 
     # ------------------------------------------------------------------ helpers
 
@@ -449,7 +463,7 @@ class ProgramWriter:
         return GcodeError(self.file, block.line, block.text, reason)
 
     def _raise_not_finite(self, block: Block, point: Sequence[float]) -> None:
-        for letter, v in zip(self.axes, point):
+        for letter, v in zip(self.axes, point, strict=True):
             if not math.isfinite(v):
                 raise self._error(block, f"value {v!r} for axis {letter} is not finite")
         raise self._error(block, "axis values are not finite")
@@ -508,7 +522,7 @@ class ProgramWriter:
                 block.start[i] / scales[i]
             ):
                 return False
-        for p, q in zip(points, src):
+        for p, q in zip(points, src, strict=True):
             for i, spec in enumerate(specs):
                 if p[i] != q[i] and spec % (p[i] / scales[i]) != spec % (q[i] / scales[i]):
                     return False
@@ -562,7 +576,7 @@ class ProgramWriter:
         prev = list(self._pos)
         lengths = []
         for p in points:
-            lengths.append(math.sqrt(sum((a - b) ** 2 for a, b in zip(p, prev))))
+            lengths.append(math.sqrt(sum((a - b) ** 2 for a, b in zip(p, prev, strict=True))))
             prev = p
         total = sum(lengths)
         f = block.feed
@@ -657,6 +671,11 @@ class ProgramWriter:
                 words.append(letter + txt)
                 moved = True
             f = feeds[j] if feeds is not None else None
+            if j == 0 and f is None and block.feed is not None and block.motion != 0:
+                # The inserted moves run before the block's own F word: give them its feed.
+                current = self._src_f if self._out_f is None else self._out_f
+                if current != block.feed:
+                    f = block.feed
             if f is not None:
                 ftxt = self._feed_text(block, f, None)
                 words.append("F" + ftxt)
@@ -695,12 +714,12 @@ class ProgramWriter:
     @staticmethod
     def _join(words: list[str], seps: list[str]) -> str:
         parts = [seps[0]]
-        for w, s in zip(words, seps[1:]):
+        for w, s in zip(words, seps[1:], strict=True):
             parts.append(w)
             parts.append(s)
         return "".join(parts)
 
-    def _final_line(  # noqa: C901 - one line, many cases
+    def _final_line(
         self,
         block: Block,
         point: Sequence[float],
@@ -760,7 +779,7 @@ class ProgramWriter:
             if wi is not None:
                 e = end_src[i]
                 if not incr:
-                    if v == e:
+                    if -_SAME <= v - e <= _SAME:
                         pos[i] = e
                         continue
                     w = words[wi]
@@ -780,7 +799,7 @@ class ProgramWriter:
                     pos[i] = float(txt) * s
                     changed = True
                 else:
-                    if v == e and pos[i] == start_src[i]:
+                    if -_SAME <= v - e <= _SAME and -_SAME <= pos[i] - start_src[i] <= _SAME:
                         pos[i] = e
                         continue
                     w = words[wi]
@@ -799,7 +818,7 @@ class ProgramWriter:
                     changed = True
             else:
                 if not incr:
-                    if v == pos[i]:
+                    if -_SAME <= v - pos[i] <= _SAME:
                         continue
                     a = specs[i] % (v / s)
                     if a == specs[i] % (pos[i] / s):

@@ -1,0 +1,67 @@
+"""The program is processed in chunks, optionally by worker processes: neither the chunk size
+nor the workers may change a byte of the output or a number of the report."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from machtool.ephemeral import EphemeralOptions, MachineSet, ProgramFrame, compensate_program
+from machtool.exceptions import CompensationError
+
+from ._helpers import BOAT, CORPUS, SLOT
+
+CASES = {  # name → (program, frame)
+    "slot": (SLOT, ProgramFrame.AXES),
+    "clamp-arcs": (CORPUS / "pygcode__Clamp.nc", ProgramFrame.AXES),
+    "stepblock-g91": (CORPUS / "haasedu__stepblock-steps-o78241.nc", ProgramFrame.AXES),
+    "boat-tcp": (BOAT, ProgramFrame.TCP),
+}
+#: (chunk_blocks, jobs): one block per chunk, odd sizes, and two worker processes.
+LAYOUTS = {"slot": [(1, 1), (3, 1), (4, 2)], "clamp-arcs": [(40, 2)],
+           "stepblock-g91": [(5, 1)], "boat-tcp": [(300, 2)]}
+
+
+def _run(machines: MachineSet, source: Path, folder: Path, frame: ProgramFrame,
+         chunk_blocks: int = 20000, jobs: int = 1) -> tuple[bytes, dict | None]:
+    output = folder / f"out-{chunk_blocks}-{jobs}.nc"
+    # The report of the 5000 arc points of Clamp.nc costs more than its compensation.
+    report = folder / f"out-{chunk_blocks}-{jobs}.json" if source.stat().st_size < 5000 or \
+        frame is ProgramFrame.TCP else None
+    compensate_program(machines, source, output,
+                       EphemeralOptions(program_frame=frame, chunk_blocks=chunk_blocks,
+                                        jobs=jobs), report=report, progress=False)
+    if report is None:
+        return output.read_bytes(), None
+    document = json.loads(report.read_text(encoding="utf-8"))
+    document["summary"].pop("seconds")
+    document["summary"].pop("output")
+    return output.read_bytes(), document
+
+
+@pytest.mark.parametrize(("name", "layout"),
+                         [pytest.param(name, layout, id=f"{name}-chunk{layout[0]}-jobs{layout[1]}")
+                          for name, layouts in LAYOUTS.items() for layout in layouts])
+def test_chunks_and_workers_change_nothing(name: str, layout: tuple[int, int],
+                                           hu40t_set: MachineSet, tmp_path: Path) -> None:
+    source, frame = CASES[name]
+    if not source.is_file():
+        pytest.skip(f"no {source}")
+    reference, reference_report = _run(hu40t_set, source, tmp_path, frame)
+    output, report = _run(hu40t_set, source, tmp_path, frame, *layout)
+    assert output == reference
+    assert report == reference_report
+
+
+def test_worker_failure_names_the_line(hu40t_set: MachineSet, tmp_path: Path) -> None:
+    """An error raised in a worker process reaches the caller intact; nothing is written."""
+    output = tmp_path / "out" / "slot.comp.nc"
+    with pytest.raises(CompensationError) as caught:
+        compensate_program(hu40t_set, SLOT, output,
+                           EphemeralOptions(chunk_blocks=4, jobs=2, max_correction_length=1e-6),
+                           progress=False)
+    assert caught.value.line == 7
+    assert "line 7" in str(caught.value)
+    assert list(output.parent.iterdir()) == []
