@@ -61,8 +61,9 @@ print(elapsed, peak, summary.points, summary.blocks, summary.max_after_length)
 
 def run_pipeline(source: Path, output: Path) -> tuple[float, float, int, int, float]:
     """compensate_program in a child process: (seconds, peak MiB, points, blocks, residual)."""
-    code = _CHILD.format(src=str(ROOT / "src"), errors=str(ROOT / "machines/hu40t/errors-first.yaml"),
-                         source=str(source), output=str(output))
+    errors = ROOT / "machines/hu40t/errors-first.yaml"
+    code = _CHILD.format(src=str(ROOT / "src"), errors=str(errors), source=str(source),
+                         output=str(output))
     result = subprocess.run([sys.executable, "-c", code], check=True, capture_output=True,
                             text=True)
     seconds, peak, points, blocks, residual = result.stdout.split()
@@ -79,7 +80,8 @@ def per_block_loop(source: Path, limit: int) -> tuple[float, int]:
     from machtool.errors.io import load_error_file
     from machtool.machine import Machine
 
-    machine = Machine.from_file("hu40t", load_error_file(ROOT / "machines/hu40t/errors-first.yaml"))
+    errors = load_error_file(ROOT / "machines/hu40t/errors-first.yaml")
+    machine = Machine.from_file("hu40t", errors)
     nominal = pin.buildModelFromXML(machine.with_errors(None).injected_urdf())
     actual = pin.buildModelFromXML(machine.injected_urdf())
     nd, ad = nominal.createData(), actual.createData()

@@ -28,10 +28,21 @@ compensation with a move; G43.1/G43.2/G44; axis letters the machine does not hav
 codes and letters; P, Q, L, E, H, I, J, K, R words without a code that uses them; TCP modes
 (G43.4, G43.5, G234, M128, TRAORI, LinuxCNC M428) unless ``allow_tcp``.
 
-Passthrough caveat: after an UNKNOWN block the modal state is what the reader could still infer
-from the block's literal words (G and M codes, F, T, H; nothing from a line that could not be
-lexed, e.g. a macro line) and the axis positions keep their prior values, so the blocks that
-follow may start from a position the control does not have.
+TCP state: G43.4, G43.5 and G234 are switched off by G49 (or G43); M428, M128 and TRAORI by
+M429, M129 and TRAFOOF (a G49 does not end a LinuxCNC M428 kinematics switch).
+
+Passthrough caveat: after an UNKNOWN block the modal state is what the reader could still infer:
+from a refused block its literal words (G and M codes, F, T, H; e.g. the G91 of ``G28 G91 Z0``),
+from a line that could not be lexed (macro, expression) only literal G0..G3. Its axis positions
+keep their prior values (``Block.start`` of the UNKNOWN block; its ``points`` are empty). Because
+the control may then be elsewhere, the reader marks as *unknown* the axes the passed-through
+block names (all axes after a subprogram call, an o-word, a tilted-plane or an unknown G code, or
+a G28/G30 without axis words), and the modal motion as unknown after codes of the motion group
+(G38.x, G5.x, G33, unknown G codes). While an axis or the motion is unknown, motion blocks are
+passed through as UNKNOWN too; a block's absolute axis words make those axes known again. Blocks
+after a passthrough can still be off by what the unknown line did to the coordinate system
+(G92, G10, G52 offsets) — passthrough keeps the program running as written, it cannot make such
+programs compensable.
 """
 
 from __future__ import annotations
@@ -822,8 +833,9 @@ class ProgramReader:
                 )
             if tcp and not allow_tcp:
                 refusals.append(
-                    "move under an active TCP mode: the program's X Y Z are the tool tip in the "
-                    "workpiece frame; read it with --program-frame tcp"
+                    f"move under a TCP mode (active since line {self._tcp_since}): the "
+                    "program's X Y Z are the tool tip in the workpiece frame; read it with "
+                    "--program-frame tcp"
                 )
             if has_g53:
                 if incremental:

@@ -44,10 +44,10 @@ from __future__ import annotations
 import math
 from collections.abc import Collection, Sequence
 from dataclasses import dataclass
-from operator import itemgetter, lt, sub
+from operator import itemgetter, sub
 from typing import NamedTuple, TextIO
 
-from machtool.exceptions import GcodeError
+from machtool.exceptions import AxisValueError, GcodeError
 from machtool.gcode.block import Block, BlockKind
 from machtool.gcode.modal import FeedMode
 from machtool.gcode.reader import AXIS_LETTERS, ROTARY_LETTERS
@@ -145,10 +145,9 @@ class _HotPlan(NamedTuple):
 
     first: int  # word index of the first axis word
     stop: int  # word index after the last axis word
-    getter: itemgetter  # axis values in word order
+    getter: itemgetter | None  # axis values in word order (None: machine order)
     fmt: str  # "X%.4f Y%.4f ..." in word order
-    near: tuple[float, ...]  # one unit of the last decimal, in word order
-    decimals: tuple[int, ...]  # decimals per axis, machine order
+    near: float  # one unit of the smallest last decimal
 
 
 def _num_text(word: str) -> tuple[str, str]:
@@ -200,8 +199,6 @@ class ProgramWriter:
         options: WriterOptions | None = None,
         file: str = "<output>",
     ) -> None:
-        from machtool.exceptions import AxisValueError
-
         if options is None:
             options = WriterOptions()
         axes_t = tuple(str(a).upper() for a in axes)
@@ -233,7 +230,7 @@ class ProgramWriter:
         self._spec_in = tuple(f"%.{d}f" for d in self._dec_in)
         self._scale_in = tuple(1.0 if r else _MM_PER_INCH for r in rot)
         self._scale_mm = (1.0,) * len(axes_t)
-        # Half a unit of the last decimal: differences beyond it cannot format equal.
+        # One unit of the last decimal: values further from their source never format equal.
         self._near_mm = tuple(10.0 ** (-d) for d in self._dec_mm)
         self._near_in = tuple(10.0 ** (-d) for d in self._dec_in)
         self._strip = options.strip_zeros
@@ -315,7 +312,8 @@ class ProgramWriter:
                 inserted into a block with M codes that cannot be repeated.
         """
         if feeds is None and self._hot_ok and len(points) == 1:
-            # Hot path: a single-spaced line of all the machine's axes, G90 mm, one point.
+            # Hot path: a single-spaced line of all the machine's axes, G90 mm, one point. Its
+            # plan exists only for fast-read linear MOTION blocks (see reader.Shape).
             plan = block._plan
             hot = self._hot.get(plan, False) if plan is not None else None
             if hot is False:
@@ -328,12 +326,10 @@ class ProgramWriter:
                 point = points[0]
                 if (
                     self._hot_state_ok
-                    and block.motion < 2
                     and (self._out_motion is None or block._mword is not None)
                     and len(point) == self._nax
-                    and block.kind is BlockKind.MOTION
                 ):
-                    if not isinstance(point, tuple):
+                    if point.__class__ is not tuple:
                         point = tuple(point)
                     end_src = block.points[0]
                     if point == end_src:
@@ -344,21 +340,26 @@ class ProgramWriter:
                         self._out_motion = None
                         self._src_f = block.feed
                         return
-                    get = hot.getter
-                    nv = get(point)
-                    if not any(map(lt, map(abs, map(sub, nv, get(end_src))), hot.near)):
-                        seg = hot.fmt % nv
+                    first, stop, get, fmt, near = hot
+                    if get is None:
+                        nv = point
+                        diff = min(map(abs, map(sub, point, end_src)))
+                    else:
+                        nv = get(point)
+                        diff = min(map(abs, map(sub, nv, get(end_src))))
+                    # A value within one unit of its source may format equal to it: general path.
+                    if diff >= near:
+                        seg = fmt % nv
                         if "-0.0" not in seg and "n" not in seg:  # -0, nan, inf
                             toks = block._toks
                             raw = block.raw
-                            if raw[-1:] == "\n":
-                                ending = "\r\n" if raw[-2:-1] == "\r" else "\n"
+                            # Single-spaced words: character offsets from the word lengths.
+                            if first:
+                                a = sum(map(len, toks[:first])) + first
+                                b = a + sum(map(len, toks[first:stop])) + stop - first - 1
+                                self._write(raw[:a] + seg + raw[b:])
                             else:
-                                ending = raw[-1:] if raw[-1:] == "\r" else ""
-                            parts = toks[: hot.first]
-                            parts.append(seg)
-                            parts += toks[hot.stop :]
-                            self._write(" ".join(parts) + ending)
+                                self._write(seg + raw[sum(map(len, toks[:stop])) + stop - 1 :])
                             self.lines_written += 1
                             self._pos = point
                             self._pos_rounded = False
@@ -433,7 +434,7 @@ class ProgramWriter:
             ):
                 feeds = self._inverse_time_feeds(block, points)
             self._inserted_lines(block, points, feeds, inserted, ending or self._ending, out)
-        self._final_line(block, last, feeds, k > 1, ending, out)
+        self._final_line(block, last, feeds, ending, out)
         for line in out:
             self._write(line)
         self.lines_written += len(out)
@@ -452,10 +453,8 @@ class ProgramWriter:
             if words == list(range(words[0], words[0] + nax)):
                 order = [ai for _, ai in pairs]
                 fmt = " ".join(f"{self.axes[ai]}{self._spec_mm[ai]}" for ai in order)
-                near = tuple(self._near_mm[ai] for ai in order)
-                hot = _HotPlan(
-                    words[0], words[0] + nax, itemgetter(*order), fmt, near, self._dec_mm
-                )
+                getter = None if order == list(range(nax)) else itemgetter(*order)
+                hot = _HotPlan(words[0], words[0] + nax, getter, fmt, min(self._near_mm))
         self._hot[plan] = hot
         return hot
 
@@ -724,7 +723,6 @@ class ProgramWriter:
         block: Block,
         point: Sequence[float],
         feeds: Sequence[float | None] | None,
-        had_inserted: bool,
         ending: str,
         out: list[str],
     ) -> None:
