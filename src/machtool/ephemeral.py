@@ -199,8 +199,18 @@ def _si_to_program(values: np.ndarray, rotary: np.ndarray) -> np.ndarray:
     return np.where(rotary, values * DEG_PER_RAD, values * MM_PER_M)
 
 
-class _Compensator:
-    """Compensates the points of chunks and checks them (the middle of the data flow)."""
+class PointCompensator:
+    """The middle of the data flow: program points ↔ axis commands, compensation, checks.
+
+    Maps program values [mm, deg] to machine axis commands [m, rad] (directly, or through the
+    nominal inverse kinematics for TCP programs) and back, estimates tool-tip path lengths,
+    and compensates points with the safety checks (finite, within limits, below the maximum
+    correction). Used by :func:`compensate_program` and :func:`machtool.verify.verify_program`.
+
+    Args:
+        machines: The machine (per tool length) and error set.
+        options: The program frame and the safety limits.
+    """
 
     def __init__(self, machines: MachineSet, options: EphemeralOptions) -> None:
         self.machines = machines
@@ -451,7 +461,7 @@ def _chunk_input(motion_blocks: Sequence[Block], options: EphemeralOptions, n_ax
     )
 
 
-def _split(compensator: _Compensator, data: _ChunkInput
+def _split(compensator: PointCompensator, data: _ChunkInput
            ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, int]:
     """Points to compensate: (program (M, n), point_block (M,), inserted (M,), feeds (M,),
     number of points inserted by splitting)."""
@@ -508,7 +518,7 @@ def _split(compensator: _Compensator, data: _ChunkInput
     return program, point_block, inserted, feeds, total - len(data.ends)
 
 
-def _compensate_chunk(compensator: _Compensator, data: _ChunkInput) -> _ChunkOutput:
+def _compensate_chunk(compensator: PointCompensator, data: _ChunkInput) -> _ChunkOutput:
     """Split, compensate and check the points of one chunk (runs in a worker process)."""
     program, point_block, inserted, feeds, split_points = _split(compensator, data)
     n = len(program)
@@ -535,7 +545,7 @@ def _compensate_chunk(compensator: _Compensator, data: _ChunkInput) -> _ChunkOut
 
 def _write_chunk(chunk: Sequence[Block], result: _ChunkOutput | None, writer: ProgramWriter,
                  summary: EphemeralSummary, report: _Report | None,
-                 compensator: _Compensator, unknown: frozenset[int] = frozenset()) -> None:
+                 compensator: PointCompensator, unknown: frozenset[int] = frozenset()) -> None:
     """Write one chunk in source order and account for it.
 
     ``unknown`` holds the lines of motion blocks whose pose is not known yet; they are written
@@ -633,7 +643,7 @@ def _progress_bar(source: Path, enabled: bool):
                 leave=False)
 
 
-_WORKER: _Compensator | None = None
+_WORKER: PointCompensator | None = None
 
 
 def _start_worker(name: str, link_errors: dict, error_motions: dict, source: str | None,
@@ -641,7 +651,7 @@ def _start_worker(name: str, link_errors: dict, error_motions: dict, source: str
     """Process-pool initializer: build the machines once per worker."""
     global _WORKER
     errors = ErrorSet(link_errors=link_errors, error_motions=error_motions, source=source)
-    _WORKER = _Compensator(MachineSet(name, errors), options)
+    _WORKER = PointCompensator(MachineSet(name, errors), options)
 
 
 def _run_worker(data: _ChunkInput) -> _ChunkOutput:
@@ -693,7 +703,7 @@ def compensate_program(
         raise GcodeError(str(source), 0, "", "the output would overwrite the input; "
                          "give another -o")
     started = time.perf_counter()
-    compensator = _Compensator(machines, options)
+    compensator = PointCompensator(machines, options)
     reader_options = options.reader
     if options.program_frame is ProgramFrame.TCP and not reader_options.allow_tcp:
         reader_options = _replace(reader_options, allow_tcp=True)
@@ -774,7 +784,7 @@ def _split_known(chunk: Sequence[Block], known: _KnownAxes
 
 def _pipelined(chunks: Iterator[list[Block]], known: _KnownAxes, jobs: int,
                machines: MachineSet,
-               options: EphemeralOptions, compensator: _Compensator, writer: ProgramWriter,
+               options: EphemeralOptions, compensator: PointCompensator, writer: ProgramWriter,
                summary: EphemeralSummary, report: _Report | None) -> None:
     """Compensate chunks in worker processes while this process reads and writes, in order."""
     from collections import deque
@@ -810,7 +820,7 @@ def _replace(options: ReaderOptions, **changes) -> ReaderOptions:
 
 
 def _write_report(path: Path, rep: _Report, summary: EphemeralSummary,
-                  compensator: _Compensator) -> None:
+                  compensator: PointCompensator) -> None:
     """The JSON report (SPEC: units µm/µrad, axes in mm and degrees)."""
     names = compensator.axis_names
     scale = np.array([UM_PER_M] * 3 + [URAD_PER_RAD] * 3)
@@ -898,6 +908,7 @@ __all__ = [
     "EphemeralOptions",
     "EphemeralSummary",
     "MachineSet",
+    "PointCompensator",
     "ProgramFrame",
     "compensate_program",
     "write_json_atomically",

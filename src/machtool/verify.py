@@ -14,13 +14,16 @@ produce (:func:`machtool.compensation.split_residual`).
 from __future__ import annotations
 
 import os
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import qpsolvers
+from qpsolvers.warnings import SparseConversionWarning
 
 from machtool.compensation import split_residual
-from machtool.ephemeral import EphemeralOptions, MachineSet, ProgramFrame, _Compensator
+from machtool.ephemeral import EphemeralOptions, MachineSet, PointCompensator, ProgramFrame
 from machtool.exceptions import GcodeError
 from machtool.gcode import BlockKind, ProgramReader
 
@@ -40,6 +43,9 @@ class VerificationResult:
         uncompensable: The rotation the rotary axes cannot produce [m, rad], (M, 6).
         unchanged: Whether the point is exactly the original's (a block written unchanged,
             e.g. before every axis was commanded), (M,).
+        beyond_resolution: The compensable residual that no change of the written words within
+            half their last digit could produce [m, rad], (M, 6): what is left once the rounding
+            of the output is accounted for (zero for a file as good as its resolution allows).
     """
 
     lines: np.ndarray
@@ -50,6 +56,7 @@ class VerificationResult:
     compensable: np.ndarray
     uncompensable: np.ndarray
     unchanged: np.ndarray
+    beyond_resolution: np.ndarray
 
     @property
     def worst(self) -> int:
@@ -60,8 +67,9 @@ class VerificationResult:
 
 
 def _motion_points(path: Path, options: EphemeralOptions, axes: tuple[str, ...]
-                   ) -> tuple[np.ndarray, np.ndarray, list[float | None]]:
-    """All motion points [mm, deg] of a program, their lines and tool lengths [mm]."""
+                   ) -> tuple[np.ndarray, np.ndarray, list[float | None], np.ndarray]:
+    """All motion points [mm, deg] of a program, their lines, tool lengths [mm] and whether
+    they were written in inches."""
     reader_options = options.reader
     if options.program_frame is ProgramFrame.TCP and not reader_options.allow_tcp:
         from dataclasses import replace
@@ -70,6 +78,7 @@ def _motion_points(path: Path, options: EphemeralOptions, axes: tuple[str, ...]
     points: list[tuple[float, ...]] = []
     lines: list[int] = []
     tools: list[float | None] = []
+    inch: list[bool] = []
     starts: list[tuple[float, ...]] = []
     with open(path, encoding="utf-8", errors="surrogateescape", newline="") as stream:
         reader = ProgramReader(stream, axes=axes, file=str(path), options=reader_options)
@@ -85,13 +94,14 @@ def _motion_points(path: Path, options: EphemeralOptions, axes: tuple[str, ...]
                 points.append(point)
                 lines.append(block.line)
                 tools.append(tool)
+                inch.append(block.inch)
                 previous = point
     if not points:
-        return np.empty((0, len(axes))), np.empty(0, dtype=int), []
-    return np.array(points), np.array(lines), tools
+        return np.empty((0, len(axes))), np.empty(0, dtype=int), [], np.empty(0, dtype=bool)
+    return np.array(points), np.array(lines), tools, np.array(inch)
 
 
-def _nearest_on_path(machine, compensator: _Compensator, Qc: np.ndarray, start: np.ndarray,
+def _nearest_on_path(machine, compensator: PointCompensator, Qc: np.ndarray, start: np.ndarray,
                      end: np.ndarray, samples: int = 64) -> np.ndarray:
     """Program points on the original segments nearest to the actual tool tips.
 
@@ -125,28 +135,112 @@ def _nearest_on_path(machine, compensator: _Compensator, Qc: np.ndarray, start: 
     return start + fraction[:, None] * (end - start)
 
 
-def _best_on_path(machine, compensator: _Compensator, Qc: np.ndarray, start: np.ndarray,
-                  end: np.ndarray, lever: float) -> np.ndarray:
+def _best_on_path(machine, compensator: PointCompensator, Qc: np.ndarray, start: np.ndarray,
+                  end: np.ndarray, lever: float) -> tuple[np.ndarray, np.ndarray]:
     """Targets of intermediate points: the segment point that best explains the actual pose.
 
-    Starts from the point whose nominal tool tip is nearest to the actual one, then takes one
-    exact step (the residual is linear in the path parameter to first order) that minimises
+    Starts from the point whose nominal tool tip is nearest to the actual one, then takes
+    Gauss–Newton steps on the path parameter that minimise
     ``‖compensable position residual‖² + lever² ‖compensable angle residual‖²``: along a move
     that turns the rotary axes, a shift along the path changes the desired orientation too.
+
+    Returns:
+        The targets [mm, deg], (M, n), and the derivative of the compensable residual with
+        respect to the path parameter there [m, rad], (M, 6).
     """
-    first = _nearest_on_path(machine, compensator, Qc, start, end)
+    target = _nearest_on_path(machine, compensator, Qc, start, end)
     span = end - start
     h = 1e-6
-    Q0 = compensator.axes_of(machine, first)
-    Qh = compensator.axes_of(machine, first + h * span)
-    r0, _ = split_residual(machine, Qc, machine.twists(Qc, targets=Q0), Q0)
-    rh, _ = split_residual(machine, Qc, machine.twists(Qc, targets=Qh), Qh)
     weight = np.array([1.0, 1.0, 1.0, lever * 1e-3, lever * 1e-3, lever * 1e-3])
-    g = (rh - r0) / h * weight
-    w0 = r0 * weight
-    gg = np.einsum("ij,ij->i", g, g)
-    step = np.where(gg > 0, -np.einsum("ij,ij->i", g, w0) / np.where(gg > 0, gg, 1.0), 0.0)
-    return first + step[:, None] * span
+    for _ in range(4):  # Gauss-Newton on the path parameter; the path may turn
+        Q0 = compensator.axes_of(machine, target)
+        Qh = compensator.axes_of(machine, target + h * span)
+        r0, _ = split_residual(machine, Qc, machine.twists(Qc, targets=Q0), Q0)
+        rh, _ = split_residual(machine, Qc, machine.twists(Qc, targets=Qh), Qh)
+        g = (rh - r0) / h * weight
+        w0 = r0 * weight
+        gg = np.einsum("ij,ij->i", g, g)
+        step = np.where(gg > 0, -np.einsum("ij,ij->i", g, w0) / np.where(gg > 0, gg, 1.0), 0.0)
+        target = target + step[:, None] * span
+        if np.max(np.abs(step)) < 1e-12:
+            break
+    return target, g / weight
+
+
+def _half_units(options: EphemeralOptions, rotary: np.ndarray, inch: np.ndarray) -> np.ndarray:
+    """Half a unit of the last written digit per point and axis, in program units [mm, deg]."""
+    writer = options.writer
+    mm = 0.5 * 10.0 ** -writer.length_decimals
+    inches = 0.5 * 10.0 ** -writer.inch_decimals * 25.4
+    angle = 0.5 * 10.0 ** -writer.angle_decimals
+    linear = np.where(inch, inches, mm)[:, None]
+    return np.where(rotary[None, :], angle, linear)
+
+
+def _beyond_resolution(machine, compensator: PointCompensator, C: np.ndarray, Q0: np.ndarray,
+                       compensable: np.ndarray, half: np.ndarray, tangents: np.ndarray
+                       ) -> np.ndarray:
+    """Compensable residual left after the best change of the written words within ±half.
+
+    The residual changes by ``J_p δ`` for a change ``δ`` of the program words, ``J_p`` the
+    Jacobian with respect to the program values (axis Jacobian times d(axes)/d(program), by
+    central differences of the program → axes map, exact for the axes frame). For an
+    intermediate point the position of its target along the path is free as well (one more,
+    unbounded, column: ``tangents``). The residual that no such change explains is returned:
+    the box-constrained least squares (a QP, :func:`_bounded_residual`).
+    """
+    Qc = compensator.axes_of(machine, C)
+    _, J = machine.twists_and_jacobians(Qc, targets=Q0)
+    n = C.shape[1]
+    D = np.empty((len(C), n, n))
+    for k in range(n):
+        h = np.zeros(n)
+        h[k] = 1e-4
+        D[:, :, k] = (compensator.axes_of(machine, C + h) - compensator.axes_of(machine, C - h)) \
+            / 2e-4
+    Jp = J @ D
+    JT = np.swapaxes(Jp, 1, 2)
+    delta = np.linalg.solve(JT @ Jp, JT @ compensable[:, :, None])[:, :, 0]
+    explained = (Jp @ np.clip(delta, -half, half)[:, :, None])[:, :, 0]
+    left = compensable - explained
+    # Where clipping leaves something (or the target may slide along its path), the clipped
+    # least squares is not the box-constrained optimum: solve the bounded least squares.
+    sliding = np.any(tangents != 0.0, axis=1)
+    for i in np.flatnonzero(np.any(np.abs(delta) > half, axis=1) | sliding):
+        left[i] = _bounded_residual(Jp[i], compensable[i], half[i],
+                                    tangents[i] if sliding[i] else None)
+    return left
+
+
+def _bounded_residual(Jp: np.ndarray, residual: np.ndarray, half: np.ndarray,
+                      tangent: np.ndarray | None = None) -> np.ndarray:
+    """``r − J_p δ*`` with ``δ* = argmin ‖J_p δ − r‖`` over ``|δ_i| ≤ half_i`` (qpsolvers, OSQP).
+
+    With a ``tangent``, one more unbounded variable moves the target along its path. The
+    problem is scaled (δ in units of ``half``, the residual to unit norm) so that OSQP's
+    tolerances are relative to the quantities at hand.
+    """
+    norm = float(np.linalg.norm(residual))
+    if norm == 0.0:
+        return residual.copy()
+    columns = Jp * half[None, :]
+    bound = np.ones(len(half))
+    if tangent is not None:
+        scale = float(np.linalg.norm(tangent)) or 1.0
+        columns = np.column_stack((columns, tangent / scale * norm))
+        bound = np.append(bound, 1e9)
+    with warnings.catch_warnings():
+        # A 6×6 problem: qpsolvers' advice to build sparse matrices does not apply, and OSQP's
+        # notice about a future default is not the user's business.
+        warnings.simplefilter("ignore", SparseConversionWarning)
+        warnings.simplefilter("ignore", PendingDeprecationWarning)
+        u = qpsolvers.solve_ls(columns / norm, residual / norm, lb=-bound, ub=bound,
+                               solver="osqp", eps_abs=1e-10, eps_rel=1e-10, polishing=True,
+                               max_iter=100000)
+    if u is None:  # no solution reported: nothing is explained
+        return residual.copy()
+    u = np.clip(u, -bound, bound)
+    return residual - columns @ u
 
 
 def verify_program(
@@ -179,11 +273,11 @@ def verify_program(
         GcodeError: If a program cannot be read or the two programs do not match.
     """
     options = options or EphemeralOptions()
-    compensator = _Compensator(machines, options)
+    compensator = PointCompensator(machines, options)
     axes = compensator.axis_names
     rotary = compensator.rotary
-    P, p_lines, p_tools = _motion_points(Path(original), options, axes)
-    C, c_lines, _ = _motion_points(Path(compensated), options, axes)
+    P, p_lines, p_tools, _ = _motion_points(Path(original), options, axes)
+    C, c_lines, _, c_inch = _motion_points(Path(compensated), options, axes)
     scale = np.where(rotary, match_angle, match_length)
     matched = np.full(len(C), -1)   # original point index of a matched point
     segment = np.full(len(C), -1)   # original point index ending the segment of an inserted one
@@ -208,6 +302,7 @@ def verify_program(
     residual = np.empty((len(C), 6))
     compensable = np.empty((len(C), 6))
     uncompensable = np.empty((len(C), 6))
+    beyond = np.empty((len(C), 6))
     tool_by_line = dict(zip(p_lines.tolist(), p_tools, strict=True))
     tool_keys = [tool_by_line.get(int(line)) for line in original_lines]
     for tool in set(tool_keys):
@@ -216,18 +311,22 @@ def verify_program(
         Qc = compensator.axes_of(machine, C[mask])
         index = np.flatnonzero(mask)
         targets = np.empty_like(C[mask])
+        tangents = np.zeros((len(index), 6))
         ends = matched[index] >= 0
         targets[ends] = P[matched[index[ends]]]
         if np.any(~ends):
             ins = index[~ends]
-            targets[~ends] = _best_on_path(machine, compensator, Qc[~ends],
-                                           starts[segment[ins]], P[segment[ins]], lever)
+            targets[~ends], tangents[~ends] = _best_on_path(
+                machine, compensator, Qc[~ends], starts[segment[ins]], P[segment[ins]], lever)
         Q0 = compensator.axes_of(machine, targets)
         before[mask] = machine.twists(Q0)
         residual[mask] = machine.twists(Qc, targets=Q0)
         compensable[mask], uncompensable[mask] = split_residual(machine, Qc, residual[mask], Q0)
+        half = _half_units(options, rotary, c_inch[mask])
+        beyond[mask] = _beyond_resolution(machine, compensator, C[mask], Q0,
+                                          compensable[mask], half, tangents)
     unchanged = np.zeros(len(C), dtype=bool)
     ends = matched >= 0
     unchanged[ends] = np.all(C[ends] == P[matched[ends]], axis=1)
     return VerificationResult(c_lines, original_lines, inserted, before, residual, compensable,
-                              uncompensable, unchanged)
+                              uncompensable, unchanged, beyond)

@@ -122,8 +122,9 @@ def test_rotary_axes_stay_in_degrees_under_g20() -> None:
 def test_mixed_g90_g91_in_one_program() -> None:
     # stepblock style: the block's own G91/G90 apply to its words.
     got = ends("G0 X1 Y1 Z1\nG01 G91 Z-.05 F10.\nG01 G90 Y-1.35 F20.\nG91 G00 Z.250\nG90 Y.600\n")
-    assert [p[:3] for p in got] == pytest.approx([(1, 1, 1), (1, 1, 0.95), (1, -1.35, 0.95),
-                                                  (1, -1.35, 1.2), (1, 0.6, 1.2)])  # fmt: skip
+    # Flat lists: pytest ≥ 9.2 refuses nested data in approx.
+    assert [v for p in got for v in p[:3]] == pytest.approx(
+        [1, 1, 1, 1, 1, 0.95, 1, -1.35, 0.95, 1, -1.35, 1.2, 1, 0.6, 1.2])
 
 
 def test_tool_length_offset_and_work_offsets() -> None:

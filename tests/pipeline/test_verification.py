@@ -147,6 +147,22 @@ def test_default_resolution_residual(program: str, compensated) -> None:
     assert length > 0.01e-6  # the rounding shows: this really is the coarse output
     before = np.max(np.linalg.norm(result.before[changed, :3], axis=1))
     assert before > 100 * length
+    # ... and all of it is the rounding: nothing is left beyond the written resolution.
+    assert np.max(np.abs(result.beyond_resolution[changed])) < 1e-14
+
+
+@pytest.mark.parametrize("program", ["slot", "impeller"])
+def test_beyond_resolution_sees_a_wrong_compensation(program: str, compensated) -> None:
+    """A program compensated for another error set is not excused by the resolution: its
+    residual beyond the written resolution is of the size of the difference of the errors."""
+    machines, options, source, output, _ = compensated(program, "random-1", WriterOptions())
+    bundled = MachineSet(machines.name, bundled_errors(PROGRAMS[program][1]))
+    result = verify_program(bundled, source, output, options)
+    changed = ~result.unchanged
+    beyond = np.max(np.linalg.norm(result.beyond_resolution[changed, :3], axis=1))
+    assert beyond > 1e-6
+    np.testing.assert_allclose(beyond, np.max(np.linalg.norm(result.compensable[changed, :3],
+                                                              axis=1)), rtol=0.1)
 
 
 def test_verify_matches_unchanged_original(hu40t_set, tmp_path: Path) -> None:

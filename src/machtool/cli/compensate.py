@@ -74,6 +74,11 @@ def _add_program_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--passthrough-unknown", action="store_true",
                         help="copy blocks that cannot be interpreted (macros, cycles...) "
                              "unchanged instead of refusing the program")
+    parser.add_argument("--length-decimals", type=int, default=4, metavar="N",
+                        help="decimals of mm values written (default 4, the control's "
+                             "resolution; inch values get one more)")
+    parser.add_argument("--angle-decimals", type=int, default=5, metavar="N",
+                        help="decimals of degree values written (default 5)")
     parser.add_argument("--arc-tolerance", type=float, default=0.001, metavar="MM",
                         help="chord tolerance for linearising G2/G3 arcs [mm] (default 0.001; "
                              "0 refuses arcs)")
@@ -99,11 +104,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help="largest allowed rotary correction [deg] (default 0.1)")
     parser.add_argument("--marker", default="(machtool: inserted)",
                         help="comment written on inserted lines")
-    parser.add_argument("--length-decimals", type=int, default=4, metavar="N",
-                        help="decimals of mm values (default 4, the control's resolution; inch "
-                             "values get one more)")
-    parser.add_argument("--angle-decimals", type=int, default=5, metavar="N",
-                        help="decimals of degree values (default 5)")
     parser.add_argument("--report", metavar="FILE.json", help="write a per-point JSON report")
     parser.add_argument("--quiet", action="store_true", help="no summary, no progress bar")
     _add_program_options(parser)
@@ -130,6 +130,9 @@ def _options(args: argparse.Namespace, **extra) -> EphemeralOptions:
         linearise_arcs=args.arc_tolerance > 0,
         passthrough_unknown=args.passthrough_unknown,
         allow_tcp=args.program_frame == "tcp")
+    extra.setdefault("writer", WriterOptions(length_decimals=args.length_decimals,
+                                             inch_decimals=args.length_decimals + 1,
+                                             angle_decimals=args.angle_decimals))
     return EphemeralOptions(
         program_frame=ProgramFrame(args.program_frame), tool_length=args.tool_length,
         tool_table=load_tool_table(args.tool_table), reader=reader, **extra)
@@ -199,6 +202,9 @@ def run_verify(args: argparse.Namespace) -> int:
                                     strict=True)),
             "uncompensable": dict(zip(TWIST_NAMES, (result.uncompensable[k] * scale).tolist(),
                                       strict=True)),
+            "beyond_resolution": dict(zip(TWIST_NAMES,
+                                          (result.beyond_resolution[k] * scale).tolist(),
+                                          strict=True)),
         })
     comp = result.compensable * scale
     changed = ~result.unchanged
@@ -206,9 +212,14 @@ def run_verify(args: argparse.Namespace) -> int:
     worst_angle = float(np.max(np.linalg.norm(comp[changed, 3:], axis=1), initial=0.0))
     unc = float(np.max(np.linalg.norm(result.uncompensable[changed, 3:], axis=1),
                        initial=0.0)) * URAD_PER_RAD
+    far = result.beyond_resolution * scale
+    beyond_length = float(np.max(np.linalg.norm(far[changed, :3], axis=1), initial=0.0))
+    beyond_angle = float(np.max(np.linalg.norm(far[changed, 3:], axis=1), initial=0.0))
     document = {"units": {"length": "um", "angle": "urad"}, "points": rows,
                 "unchanged_points": int(np.count_nonzero(result.unchanged)),
                 "worst": {"compensable_length": worst_length, "compensable_angle": worst_angle,
+                          "beyond_resolution_length": beyond_length,
+                          "beyond_resolution_angle": beyond_angle,
                           "uncompensable_angle": unc,
                           "line": rows[result.worst]["line"] if result.worst >= 0 else None}}
     if args.json:
@@ -229,6 +240,8 @@ def run_verify(args: argparse.Namespace) -> int:
     print(f"worst compensable residual: {worst_length:.2e} µm, {worst_angle:.2e} µrad over "
           f"{int(np.count_nonzero(changed))} compensated points; largest uncompensable rotation "
           f"(normal to both rotary axes): {unc:.3f} µrad")
+    print(f"beyond the written resolution ({args.length_decimals} mm / {args.angle_decimals} "
+          f"degree decimals): {beyond_length:.2e} µm, {beyond_angle:.2e} µrad")
     if np.any(result.unchanged):
         print(f"{int(np.count_nonzero(result.unchanged))} points are the original's unchanged "
               "(not compensated); their residual is the full error")
