@@ -235,7 +235,7 @@ def _bounded_residual(Jp: np.ndarray, residual: np.ndarray, half: np.ndarray,
         warnings.simplefilter("ignore", SparseConversionWarning)
         warnings.simplefilter("ignore", PendingDeprecationWarning)
         u = qpsolvers.solve_ls(columns / norm, residual / norm, lb=-bound, ub=bound,
-                               solver="osqp", eps_abs=1e-10, eps_rel=1e-10, polishing=True,
+                               solver="osqp", eps_abs=1e-10, eps_rel=1e-10, polishing=False,
                                max_iter=100000)
     if u is None:  # no solution reported: nothing is explained
         return residual.copy()
