@@ -70,7 +70,8 @@ def run_pipeline(source: Path, output: Path) -> tuple[float, float, int, int, fl
     return float(seconds), float(peak), int(points), int(blocks), float(residual)
 
 
-_WORD = re.compile(r"([A-Z])([-+]?\d*\.?\d*)")
+_WORD = re.compile(r"([A-Z])([-+]?(?:\d+\.?\d*|\.\d+))")
+_COMMENT = re.compile(r"\([^)]*\)|;.*")
 
 
 def per_block_loop(source: Path, limit: int) -> tuple[float, int]:
@@ -95,7 +96,7 @@ def per_block_loop(source: Path, limit: int) -> tuple[float, int]:
     count = 0
     with open(source, encoding="utf-8") as stream:
         for line in stream:
-            words = dict(_WORD.findall(line.upper()))
+            words = dict(_WORD.findall(_COMMENT.sub("", line).upper()))
             if not any(a in words for a in names):
                 out.append(line)
                 continue
@@ -147,6 +148,7 @@ def main() -> None:
         print(f"generated {args.blocks} blocks ({source.stat().st_size / 1e6:.1f} MB) in "
               f"{time.perf_counter() - started:.1f} s")
         seconds, peak, points, blocks, residual = run_pipeline(source, output)
+        print(f"pipeline: {seconds:.2f} s for {blocks} blocks")
         loop_seconds, loop_blocks = per_block_loop(source, args.loop)
     pipeline_us = seconds / blocks * 1e6
     loop_us = loop_seconds / loop_blocks * 1e6

@@ -27,6 +27,7 @@ Choices (where the SPEC is silent):
 from __future__ import annotations
 
 import contextlib
+import gc
 import json
 import math
 import os
@@ -422,35 +423,33 @@ def _chunk_input(motion_blocks: Sequence[Block], options: EphemeralOptions, n_ax
     starts: list[tuple[float, ...]] = []
     ends: list[tuple[float, ...]] = []
     segment_block: list[int] = []
-    lines, rapid, feeds, inverse_time, tools = [], [], [], [], []
     nan = math.nan
     inverse = FeedMode.INVERSE_TIME
     fixed_tool = options.tool_length
     table = options.tool_table
+    starts_append, ends_append, seg_append = starts.append, ends.append, segment_block.append
     for index, block in enumerate(motion_blocks):
         points = block.points
         if len(points) == 1:
-            starts.append(block.start)
-            ends.append(points[0])
-            segment_block.append(index)
+            starts_append(block.start)
+            ends_append(points[0])
+            seg_append(index)
         else:
             previous = block.start
             for point in points:
-                starts.append(previous)
-                ends.append(point)
-                segment_block.append(index)
+                starts_append(previous)
+                ends_append(point)
+                seg_append(index)
                 previous = point
-        lines.append(block.line)
-        rapid.append(block.motion == 0)
-        feed = block.feed
-        feeds.append(nan if feed is None else feed)
-        state = block.state
-        inverse_time.append(state.feed_mode is inverse)
-        if fixed_tool is not None:
-            tools.append(fixed_tool)
-        else:
-            tool = state.tool
-            tools.append(table.get(tool, nan) if tool is not None else nan)
+    lines = [b.line for b in motion_blocks]
+    rapid = [b.motion == 0 for b in motion_blocks]
+    feeds = [nan if b.feed is None else b.feed for b in motion_blocks]
+    states = [b.state for b in motion_blocks]
+    inverse_time = [state.feed_mode is inverse for state in states]
+    if fixed_tool is not None:
+        tools = [fixed_tool] * len(states)
+    else:
+        tools = [nan if st.tool is None else table.get(st.tool, nan) for st in states]
     return _ChunkInput(
         lines=np.array(lines), rapid=np.array(rapid, dtype=bool),
         feeds=np.array(feeds, dtype=float), inverse_time=np.array(inverse_time, dtype=bool),
@@ -695,6 +694,25 @@ def compensate_program(
         CompensationError: For a NaN, an axis leaving its limits, or a correction above the
             maximum; nothing is written then.
     """
+    paused = gc.isenabled()
+    gc.disable()  # see _compensate_program
+    try:
+        return _compensate_program(machines, source, output, options, report, progress)
+    finally:
+        if paused:
+            gc.enable()
+
+
+def _compensate_program(machines: MachineSet, source: str | os.PathLike[str],
+                        output: str | os.PathLike[str], options: EphemeralOptions | None,
+                        report: str | os.PathLike[str] | None, progress: bool
+                        ) -> EphemeralSummary:
+    """:func:`compensate_program` with the cyclic garbage collector paused.
+
+    A chunk keeps tens of thousands of blocks alive; each allocation past the collector's
+    threshold would traverse them all (a third of the run time). Blocks hold no reference
+    cycles, so nothing is lost by pausing the collector; the caller's setting is restored.
+    """
     options = options or EphemeralOptions()
     source, output = Path(source), Path(output)
     if not source.is_file():
@@ -730,7 +748,7 @@ def compensate_program(
             reader = ProgramReader(_ByteCounter(stream, bar.update if bar else None),
                                    axes=compensator.axis_names, file=str(source),
                                    options=reader_options)
-            writer = ProgramWriter(handle, axes=compensator.axis_names,
+            writer = ProgramWriter(handle.file, axes=compensator.axis_names,
                                    rotary=[bool(r) for r in compensator.rotary],
                                    options=options.writer)
             n_axes = len(compensator.axis_names)
@@ -772,9 +790,12 @@ def compensate_program(
 def _split_known(chunk: Sequence[Block], known: _KnownAxes
                  ) -> tuple[list[Block], frozenset[int]]:
     """Motion blocks to compensate, and the lines of those whose pose is not known yet."""
+    kind = BlockKind.MOTION
+    if not known.missing:  # the common case: every axis known since earlier chunks
+        return [b for b in chunk if b.kind is kind], frozenset()
     motion, unknown = [], []
     for block in chunk:
-        if block.kind is BlockKind.MOTION:
+        if block.kind is kind:
             if known.known(block):
                 motion.append(block)
             else:
