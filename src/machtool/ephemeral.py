@@ -26,12 +26,10 @@ Choices (where the SPEC is silent):
 
 from __future__ import annotations
 
-import contextlib
 import gc
 import json
 import math
 import os
-import tempfile
 import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -41,9 +39,10 @@ from typing import IO
 
 import numpy as np
 
+from machtool.atomic import atomic_text_file
 from machtool.compensation import compensate
 from machtool.errors.errorset import ErrorSet
-from machtool.exceptions import CompensationError, GcodeError, OutputFileError
+from machtool.exceptions import CompensationError, GcodeError
 from machtool.gcode import (
     Block,
     BlockKind,
@@ -727,28 +726,17 @@ def _compensate_program(machines: MachineSet, source: str | os.PathLike[str],
         reader_options = _replace(reader_options, allow_tcp=True)
     summary = EphemeralSummary(str(source), str(output))
     rep = _Report() if report is not None else None
-    if output.is_dir():
-        raise OutputFileError(str(output), "it is a directory; give a file name with -o")
-    try:
-        output.parent.mkdir(parents=True, exist_ok=True)
-        handle = tempfile.NamedTemporaryFile(
-            "w", dir=output.parent, prefix=f".{output.name}.", suffix=".tmp", delete=False,
-            newline="", encoding="utf-8")
-    except OSError as error:
-        raise OutputFileError(str(output), error.strerror or str(error)) from error
     bar = _progress_bar(source, progress)
     try:
         stream = open(source, encoding="utf-8", errors="surrogateescape", newline="")
     except OSError as error:
-        handle.close()
-        os.unlink(handle.name)
         raise GcodeError(str(source), 0, "", f"cannot read: {error.strerror}") from error
     try:
-        with handle, stream:
+        with stream, atomic_text_file(output, newline="") as handle:
             reader = ProgramReader(_ByteCounter(stream, bar.update if bar else None),
                                    axes=compensator.axis_names, file=str(source),
                                    options=reader_options)
-            writer = ProgramWriter(handle.file, axes=compensator.axis_names,
+            writer = ProgramWriter(handle, axes=compensator.axis_names,
                                    rotary=[bool(r) for r in compensator.rotary],
                                    options=options.writer)
             n_axes = len(compensator.axis_names)
@@ -768,19 +756,11 @@ def _compensate_program(machines: MachineSet, source: str | os.PathLike[str],
             else:
                 _pipelined(chunks, known, jobs, machines, options, compensator, writer, summary,
                            rep)
-        if summary.points:
-            summary.mean_iterations /= summary.points
-        summary.seconds = time.perf_counter() - started
-        if rep is not None and report is not None:
-            _write_report(Path(report), rep, summary, compensator)
-        try:
-            os.replace(handle.name, output)
-        except OSError as error:
-            raise OutputFileError(str(output), error.strerror or str(error)) from error
-    except BaseException:
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(handle.name)
-        raise
+            if summary.points:
+                summary.mean_iterations /= summary.points
+            summary.seconds = time.perf_counter() - started
+            if rep is not None and report is not None:
+                _write_report(Path(report), rep, summary, compensator)
     finally:
         if bar is not None:
             bar.close()
@@ -894,30 +874,9 @@ def _json_lines(header: dict, key: str, items: list) -> Iterator[str]:
 
 
 def _write_atomically(path: Path, pieces: Iterator[str]) -> None:
-    """Write text to a temporary file in the same directory, then rename it into place.
-
-    Raises:
-        OutputFileError: If the file cannot be written.
-    """
-    if path.is_dir():
-        raise OutputFileError(str(path), "it is a directory; give a file name")
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        handle = tempfile.NamedTemporaryFile("w", dir=path.parent, prefix=f".{path.name}.",
-                                             suffix=".tmp", delete=False, encoding="utf-8")
-    except OSError as error:
-        raise OutputFileError(str(path), error.strerror or str(error)) from error
-    try:
-        with handle:
-            handle.writelines(pieces)
-        try:
-            os.replace(handle.name, path)
-        except OSError as error:
-            raise OutputFileError(str(path), error.strerror or str(error)) from error
-    except BaseException:
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(handle.name)
-        raise
+    """Write text pieces to a file atomically (:func:`machtool.atomic.atomic_text_file`)."""
+    with atomic_text_file(path) as handle:
+        handle.writelines(pieces)
 
 
 def write_json_atomically(path: Path, document: object) -> None:

@@ -22,7 +22,7 @@ from machtool.errors import (
     loads_error_yaml,
 )
 from machtool.errors.motions import ErrorMotion
-from machtool.exceptions import ErrorFileError
+from machtool.exceptions import ErrorFileError, OutputFileError
 from machtool.units import UnitError
 
 MACHINES = Path(__file__).resolve().parents[2] / "machines"
@@ -236,7 +236,7 @@ def test_dump_replaces_atomically(tmp_path: Path, monkeypatch: pytest.MonkeyPatc
         raise OSError("disk full")
 
     monkeypatch.setattr(os, "replace", broken_replace)
-    with pytest.raises(OSError, match="disk full"):
+    with pytest.raises(OutputFileError, match="disk full"):
         dump_error_file(errors, target)
     assert target.read_text(encoding="utf-8") == "old"
     assert [p.name for p in tmp_path.iterdir()] == ["errors.yaml"]

@@ -33,7 +33,6 @@ from __future__ import annotations
 
 import math
 import os
-import uuid
 from collections.abc import Sequence
 from dataclasses import dataclass
 from decimal import Decimal, localcontext
@@ -43,6 +42,7 @@ from typing import Any, NoReturn
 import numpy as np
 import yaml
 
+from machtool.atomic import atomic_text_file
 from machtool.errors import _yaml
 from machtool.errors.catalogue import (
     AXES,
@@ -212,7 +212,7 @@ def dump_error_file(
     Raises:
         UnitError: If a unit is not known.
         InvalidErrorSetError: If a motion cannot be written.
-        OSError: If the file cannot be written (no partial file is left behind).
+        OutputFileError: If the file cannot be written (no partial file is left behind).
     """
     text = dumps_error_yaml(
         errors,
@@ -223,21 +223,8 @@ def dump_error_file(
         description=description,
         machine=machine,
     )
-    target = Path(os.fspath(path))
-    temporary = target.with_name(f".{target.name}.{uuid.uuid4().hex}.tmp")
-    # os.open applies the umask, so the file gets the usual permissions (unlike mkstemp's 0600).
-    descriptor = os.open(temporary, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
-    done = False
-    try:
-        with os.fdopen(descriptor, "w", encoding="utf-8", newline="\n") as stream:
-            stream.write(text)
-            stream.flush()
-            os.fsync(stream.fileno())
-        os.replace(temporary, target)
-        done = True
-    finally:
-        if not done:
-            temporary.unlink(missing_ok=True)
+    with atomic_text_file(path, newline="\n") as stream:
+        stream.write(text)
 
 
 # --------------------------------------------------------------------------------------------
