@@ -84,8 +84,9 @@ def test_missing_program(tmp_path: Path, capsys) -> None:
 
 @pytest.fixture
 def sprayer() -> Path:
-    if not SPRAYER.is_file():
-        pytest.skip(f"no {SPRAYER}")
+    if not SPRAYER.is_file():  # the corpus is a test input (../shared beside the checkout)
+        pytest.fail(f"{SPRAYER} is missing: the tests need ../shared/gcode-corpus",
+                    pytrace=False)
     return SPRAYER
 
 

@@ -7,6 +7,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from machtool.errors.errorset import ErrorSet
 from machtool.errors.io import load_error_file
@@ -96,3 +97,13 @@ def lines_before_known(blocks: Sequence[Block], linear: Sequence[str]) -> list[i
         if missing:
             unknown.append(block.line)
     return unknown
+
+
+def require(path: Path) -> Path:
+    """``path``, which must exist: the shared G-code corpus is part of the test inputs (it lies
+    in ``../shared`` beside the checkout, as in CI). A missing file fails the test, it is never
+    skipped, so that a missing corpus cannot pass for a green run."""
+    if not path.exists():
+        pytest.fail(f"{path} is missing: the tests need ../shared/gcode-corpus beside the "
+                    "checkout", pytrace=False)
+    return path

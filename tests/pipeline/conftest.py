@@ -7,7 +7,7 @@ import pytest
 from machtool.ephemeral import MachineSet
 from machtool.errors.errorset import ErrorSet
 
-from ._helpers import CORPUS, bundled_errors
+from ._helpers import CORPUS, bundled_errors, require
 
 
 @pytest.fixture(scope="session")
@@ -37,6 +37,5 @@ def zero_sets() -> dict[str, MachineSet]:
 @pytest.fixture(scope="session")
 def corpus():
     """The corpus folder (skips when it is not beside the checkout)."""
-    if not CORPUS.is_dir():
-        pytest.skip(f"no G-code corpus at {CORPUS}")
+    require(CORPUS)
     return CORPUS

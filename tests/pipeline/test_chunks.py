@@ -11,7 +11,7 @@ import pytest
 from machtool.ephemeral import EphemeralOptions, MachineSet, ProgramFrame, compensate_program
 from machtool.exceptions import CompensationError
 
-from ._helpers import BOAT, CORPUS, SLOT
+from ._helpers import BOAT, CORPUS, SLOT, require
 
 CASES = {  # name → (program, frame)
     "slot": (SLOT, ProgramFrame.AXES),
@@ -47,8 +47,7 @@ def _run(machines: MachineSet, source: Path, folder: Path, frame: ProgramFrame,
 def test_chunks_and_workers_change_nothing(name: str, layout: tuple[int, int],
                                            hu40t_set: MachineSet, tmp_path: Path) -> None:
     source, frame = CASES[name]
-    if not source.is_file():
-        pytest.skip(f"no {source}")
+    require(source)
     reference, reference_report = _run(hu40t_set, source, tmp_path, frame)
     output, report = _run(hu40t_set, source, tmp_path, frame, *layout)
     assert output == reference

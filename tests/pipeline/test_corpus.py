@@ -66,7 +66,7 @@ def _check_refusal(error: MachtoolError, source: Path, machines: MachineSet) -> 
     lines = text_lines(source)
     if isinstance(error, GcodeError):
         assert error.file == str(source), message
-        assert 1 <= error.line <= len(lines), message
+        assert 0 < error.line <= len(lines), message
         assert f":{error.line}:" in message
         quoted = error.text.strip()
         assert quoted, f"no quoted text: {message}"

@@ -13,7 +13,7 @@ from machtool.ephemeral import EphemeralOptions, MachineSet, ProgramFrame, compe
 from machtool.gcode import ReaderOptions
 from machtool.volumetric import TWIST_NAMES
 
-from ._helpers import BOAT, SLOT, motion_blocks
+from ._helpers import BOAT, SLOT, motion_blocks, require
 
 INCREMENTAL = """\
 G21 G90
@@ -41,8 +41,7 @@ def reports(hu40t_set: MachineSet, tmp_path_factory) -> dict:
             source.write_text(program, encoding="utf-8")
         else:
             source = program
-        if not source.is_file():
-            continue
+        require(source)
         output, report = folder / f"{name}.comp.nc", folder / f"{name}.json"
         summary = compensate_program(hu40t_set, source, output,
                                      EphemeralOptions(program_frame=frame), report=report,
@@ -52,8 +51,6 @@ def reports(hu40t_set: MachineSet, tmp_path_factory) -> dict:
 
 
 def _case(reports: dict, name: str):
-    if name not in reports:
-        pytest.skip(f"no program for {name}")
     return reports[name]
 
 

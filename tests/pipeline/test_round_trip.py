@@ -11,7 +11,16 @@ import pytest
 from machtool.ephemeral import EphemeralOptions, MachineSet, ProgramFrame, compensate_program
 from machtool.gcode import ReaderOptions
 
-from ._helpers import BOAT, CORPUS, MARKER, SLOT, motion_blocks, raw_lines, read_blocks
+from ._helpers import (
+    BOAT,
+    CORPUS,
+    MARKER,
+    SLOT,
+    motion_blocks,
+    raw_lines,
+    read_blocks,
+    require,
+)
 
 #: No splitting: with zero errors nothing is to be inserted either.
 NO_SPLIT = EphemeralOptions(max_segment=0.0)
@@ -28,8 +37,7 @@ BYTE_IDENTICAL = [
 @pytest.mark.parametrize(("source", "options"), BYTE_IDENTICAL)
 def test_zero_errors_give_the_input(source: Path, options: EphemeralOptions,
                                     zero_sets: dict[str, MachineSet], tmp_path: Path) -> None:
-    if not source.is_file():
-        pytest.skip(f"no {source}")
+    require(source)
     output = tmp_path / "out.nc"
     summary = compensate_program(zero_sets["hu40t"], source, output, options, progress=False)
     assert summary.points > 0
@@ -166,8 +174,7 @@ def test_zero_errors_with_splitting_tcp(zero_sets: dict[str, MachineSet],
                                        tmp_path: Path) -> None:
     """The boat with zero errors and the default splitting (TCP frame): lines are inserted, but
     every original line still ends where it did."""
-    if not BOAT.is_file():
-        pytest.skip(f"no {BOAT}")
+    require(BOAT)
     output = tmp_path / "boat.ngc"
     compensate_program(zero_sets["hu40t"], BOAT, output,
                        EphemeralOptions(program_frame=ProgramFrame.TCP), progress=False)

@@ -20,7 +20,7 @@ from machtool.machine import Machine
 from machtool.units import DEG_PER_RAD, MM_PER_M
 from machtool.verify import verify_program
 
-from ._helpers import BOAT, FINE, IMPELLER, SLOT, bundled_errors, motion_points
+from ._helpers import BOAT, FINE, IMPELLER, SLOT, bundled_errors, motion_points, require
 
 PROGRAMS = {  # name → (program, machine, frame, motion blocks written unchanged)
     "slot": (SLOT, "hu40t", ProgramFrame.AXES, 2),
@@ -56,8 +56,7 @@ def compensated(tmp_path_factory):
         key = (program, label, writer)
         if key not in cache:
             source, machine, frame, _ = PROGRAMS[program]
-            if not source.is_file():
-                pytest.skip(f"no {source}")
+            require(source)
             machines = MachineSet(machine, _errors(machine, label))
             options = EphemeralOptions(program_frame=frame, writer=writer)
             output = folder / f"{program}-{label}-{writer.length_decimals}.nc"
