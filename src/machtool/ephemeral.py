@@ -32,7 +32,7 @@ import math
 import os
 import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from enum import Enum
 from pathlib import Path
 from typing import IO
@@ -99,6 +99,13 @@ class EphemeralOptions:
     chunk_blocks: int = 20000
     jobs: int = 0
     rotary_start_known: bool = True
+
+    @property
+    def reader_options(self) -> ReaderOptions:
+        """The reader options, with TCP modes allowed for a TCP-frame program."""
+        if self.program_frame is ProgramFrame.TCP and not self.reader.allow_tcp:
+            return replace(self.reader, allow_tcp=True)
+        return self.reader
 
 
 @dataclass
@@ -721,9 +728,7 @@ def _compensate_program(machines: MachineSet, source: str | os.PathLike[str],
                          "give another -o")
     started = time.perf_counter()
     compensator = PointCompensator(machines, options)
-    reader_options = options.reader
-    if options.program_frame is ProgramFrame.TCP and not reader_options.allow_tcp:
-        reader_options = _replace(reader_options, allow_tcp=True)
+    reader_options = options.reader_options
     summary = EphemeralSummary(str(source), str(output))
     rep = _Report() if report is not None else None
     bar = _progress_bar(source, progress)
@@ -814,12 +819,6 @@ def _pipelined(chunks: Iterator[list[Block]], known: _KnownAxes, jobs: int,
                          report, compensator, head_unknown)
 
 
-def _replace(options: ReaderOptions, **changes) -> ReaderOptions:
-    from dataclasses import replace
-
-    return replace(options, **changes)
-
-
 def _write_report(path: Path, rep: _Report, summary: EphemeralSummary,
                   compensator: PointCompensator) -> None:
     """The JSON report (SPEC: units µm/µrad, axes in mm and degrees)."""
@@ -879,11 +878,6 @@ def _write_atomically(path: Path, pieces: Iterator[str]) -> None:
         handle.writelines(pieces)
 
 
-def write_json_atomically(path: Path, document: object) -> None:
-    """Write JSON to a temporary file in the same directory, then rename it into place."""
-    _write_atomically(Path(path), iter([json.dumps(document, indent=1, allow_nan=False)]))
-
-
 __all__ = [
     "EphemeralOptions",
     "EphemeralSummary",
@@ -891,5 +885,4 @@ __all__ = [
     "PointCompensator",
     "ProgramFrame",
     "compensate_program",
-    "write_json_atomically",
 ]

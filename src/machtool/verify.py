@@ -23,7 +23,7 @@ import qpsolvers
 from qpsolvers.warnings import SparseConversionWarning
 
 from machtool.compensation import split_residual
-from machtool.ephemeral import EphemeralOptions, MachineSet, PointCompensator, ProgramFrame
+from machtool.ephemeral import EphemeralOptions, MachineSet, PointCompensator
 from machtool.exceptions import GcodeError
 from machtool.gcode import BlockKind, ProgramReader
 
@@ -70,11 +70,7 @@ def _motion_points(path: Path, options: EphemeralOptions, axes: tuple[str, ...]
                    ) -> tuple[np.ndarray, np.ndarray, list[float | None], np.ndarray]:
     """All motion points [mm, deg] of a program, their lines, tool lengths [mm] and whether
     they were written in inches."""
-    reader_options = options.reader
-    if options.program_frame is ProgramFrame.TCP and not reader_options.allow_tcp:
-        from dataclasses import replace
-
-        reader_options = replace(reader_options, allow_tcp=True)
+    reader_options = options.reader_options
     points: list[tuple[float, ...]] = []
     lines: list[int] = []
     tools: list[float | None] = []

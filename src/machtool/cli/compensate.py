@@ -16,7 +16,6 @@ from machtool.ephemeral import (
     MachineSet,
     ProgramFrame,
     compensate_program,
-    write_json_atomically,
 )
 from machtool.exceptions import MachtoolError
 from machtool.gcode import Dialect, ReaderOptions, WriterOptions
@@ -248,5 +247,4 @@ def run_verify(args: argparse.Namespace) -> int:
     return 0
 
 
-__all__ = ["load_tool_table", "register", "run_compensate", "run_verify",
-           "write_json_atomically"]
+__all__ = ["load_tool_table", "register", "run_compensate", "run_verify"]
