@@ -34,6 +34,7 @@ from collections.abc import Callable, Mapping
 import numpy as np
 import pinocchio as pin
 import yourdfpy
+from lxml import etree
 
 from machtool.errors.catalogue import COMPONENTS, link_error_names, motion_error_names
 from machtool.errors.errorset import ErrorSet
@@ -111,8 +112,9 @@ def _rebuild(
 
 def _write(robot: yourdfpy.Robot) -> str:
     urdf = yourdfpy.URDF(robot=robot, build_scene_graph=False, load_meshes=False)
-    # yourdfpy returns bytes (lxml); machtool's URDFs are text.
-    return urdf.write_xml_string().decode("utf-8")
+    # yourdfpy's write_xml_string returns bytes and drops its keyword arguments (it passes
+    # ``*kwargs``): serialise its element tree with lxml, indented, as text.
+    return etree.tostring(urdf.write_xml(), pretty_print=True, encoding="unicode")
 
 
 def injected_robot(
