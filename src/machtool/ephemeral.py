@@ -81,7 +81,8 @@ class EphemeralOptions:
         writer: G-code writer options (resolution, inserted-line marker).
         chunk_blocks: Blocks per processing chunk.
         jobs: Worker processes compensating chunks while the main process reads and writes;
-            0 chooses: one per core for programs over 2 MB, else none (in-process).
+            0 chooses: one per core for programs over 5 MB (~100,000 blocks; below that,
+            starting the workers costs what they save), else none (in-process).
         rotary_start_known: Take the rotary axes as known at 0 before the program commands
             them (a five-axis machine runs a three-axis program with its rotary axes at home).
             Linear axes are never assumed: blocks before every linear axis has been commanded
@@ -669,7 +670,7 @@ def _jobs(options: EphemeralOptions, source: Path) -> int:
     if options.jobs > 0:
         return options.jobs if options.jobs > 1 else 0
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
-    return (cores or 1) if source.stat().st_size > 2_000_000 and (cores or 1) > 1 else 0
+    return (cores or 1) if source.stat().st_size > 5_000_000 and (cores or 1) > 1 else 0
 
 
 def compensate_program(
