@@ -75,7 +75,6 @@ def _motion_points(path: Path, options: EphemeralOptions, axes: tuple[str, ...]
     lines: list[int] = []
     tools: list[float | None] = []
     inch: list[bool] = []
-    starts: list[tuple[float, ...]] = []
     with open(path, encoding="utf-8", errors="surrogateescape", newline="") as stream:
         reader = ProgramReader(stream, axes=axes, file=str(path), options=reader_options)
         for block in reader.blocks():
@@ -84,14 +83,11 @@ def _motion_points(path: Path, options: EphemeralOptions, axes: tuple[str, ...]
             tool = options.tool_length
             if tool is None and block.tool is not None:
                 tool = options.tool_table.get(block.tool)
-            previous = block.start
             for point in block.points:
-                starts.append(previous)
                 points.append(point)
                 lines.append(block.line)
                 tools.append(tool)
                 inch.append(block.inch)
-                previous = point
     if not points:
         return np.empty((0, len(axes))), np.empty(0, dtype=int), [], np.empty(0, dtype=bool)
     return np.array(points), np.array(lines), tools, np.array(inch)

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import math
-import re
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -12,11 +11,11 @@ import numpy as np
 
 from machtool.errors.errorset import ErrorSet
 from machtool.errors.io import load_error_file
-from machtool.exceptions import AxisValueError
+from machtool.exceptions import AxisValueError, GcodeError
+from machtool.gcode import lex_line
 from machtool.machine import Machine, load_machine_description
-from machtool.units import DEG_PER_RAD, MM_PER_M
-
-_WORD = re.compile(r"\s*([A-Za-z])\s*([-+]?(?:\d+\.?\d*|\.\d+))\s*")
+from machtool.units import DEG_PER_RAD, MM_PER_M, UM_PER_M, URAD_PER_RAD
+from machtool.volumetric import TWIST_NAMES
 
 
 def add_machine_arguments(parser: argparse.ArgumentParser) -> None:
@@ -53,7 +52,7 @@ def load_errors(option: str | None, default: Path | None) -> ErrorSet:
 
 def parse_axis_words(text: str, axis_names: Sequence[str], rotary: Sequence[bool]
                      ) -> np.ndarray:
-    """Axis values from G-code-like words, e.g. ``"X60 Y-15 Z20 B90 C0"``.
+    """Axis values from G-code words, e.g. ``"X60 Y-15 Z20 B90 C0"``, read by the G-code lexer.
 
     Args:
         text: Words in mm and degrees; omitted axes are 0.
@@ -66,27 +65,35 @@ def parse_axis_words(text: str, axis_names: Sequence[str], rotary: Sequence[bool
     Raises:
         AxisValueError: For text that is not axis words of this machine.
     """
+    try:
+        lexed = lex_line(text.strip())
+    except GcodeError as error:
+        raise AxisValueError(text, f"{error.reason}; expected words like 'X60 B90' for axes "
+                             f"{' '.join(axis_names)}") from error
     values = np.zeros(len(axis_names))
     seen: set[str] = set()
-    position = 0
-    text = text.strip()
-    while position < len(text):
-        match = _WORD.match(text, position)
-        if match is None:
-            raise AxisValueError(text, f"cannot read axis words from column {position + 1}; "
-                                 f"expected words like 'X60 B90' for axes {' '.join(axis_names)}")
-        letter, number = match.group(1).upper(), float(match.group(2))
+    for letter, number in zip(lexed.letters, lexed.numbers, strict=True):
         if letter not in axis_names:
             raise AxisValueError(text, f"no axis {letter} (axes: {' '.join(axis_names)})")
         if letter in seen:
             raise AxisValueError(text, f"axis {letter} given twice")
-        if not math.isfinite(number):
+        try:
+            value = float(number.replace(" ", ""))
+        except ValueError:
+            raise AxisValueError(text, f"{letter}{number} is not a number") from None
+        if not math.isfinite(value):
             raise AxisValueError(text, f"{letter} is not finite")
         seen.add(letter)
         k = list(axis_names).index(letter)
-        values[k] = number / (DEG_PER_RAD if rotary[k] else MM_PER_M)
-        position = match.end()
+        values[k] = value / (DEG_PER_RAD if rotary[k] else MM_PER_M)
     return values
+
+
+def twist_dict(twist: np.ndarray) -> dict[str, float]:
+    """A twist [m, rad] as ``{"EXV": µm, …, "ECV": µrad}``."""
+    scale = np.array([UM_PER_M] * 3 + [URAD_PER_RAD] * 3)
+    return {name: float(v) for name, v in zip(TWIST_NAMES, np.asarray(twist) * scale,
+                                              strict=True)}
 
 
 def axes_to_program_units(q: np.ndarray, rotary: Sequence[bool]) -> np.ndarray:

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from machtool.cli.common import add_machine_arguments, load_errors
+from machtool.cli.common import add_machine_arguments, load_errors, twist_dict
 from machtool.ephemeral import (
     EphemeralOptions,
     MachineSet,
@@ -194,16 +194,11 @@ def run_verify(args: argparse.Namespace) -> int:
         rows.append({
             "line": int(result.lines[k]), "original_line": int(result.original_lines[k]),
             "inserted": bool(result.inserted[k]), "unchanged": bool(result.unchanged[k]),
-            "before": dict(zip(TWIST_NAMES, (result.before[k] * scale).tolist(), strict=True)),
-            "residual": dict(zip(TWIST_NAMES, (result.residual[k] * scale).tolist(),
-                                 strict=True)),
-            "compensable": dict(zip(TWIST_NAMES, (result.compensable[k] * scale).tolist(),
-                                    strict=True)),
-            "uncompensable": dict(zip(TWIST_NAMES, (result.uncompensable[k] * scale).tolist(),
-                                      strict=True)),
-            "beyond_resolution": dict(zip(TWIST_NAMES,
-                                          (result.beyond_resolution[k] * scale).tolist(),
-                                          strict=True)),
+            "before": twist_dict(result.before[k]),
+            "residual": twist_dict(result.residual[k]),
+            "compensable": twist_dict(result.compensable[k]),
+            "uncompensable": twist_dict(result.uncompensable[k]),
+            "beyond_resolution": twist_dict(result.beyond_resolution[k]),
         })
     comp = result.compensable * scale
     changed = ~result.unchanged

@@ -13,10 +13,11 @@ from machtool.cli.common import (
     axes_to_program_units,
     load_machine,
     parse_axis_words,
+    twist_dict,
 )
 from machtool.errors.catalogue import parse_error_name
 from machtool.machine import Machine
-from machtool.units import MM_PER_M, UM_PER_M, URAD_PER_RAD
+from machtool.units import MM_PER_M
 from machtool.volumetric import TWIST_NAMES
 
 #: Twist rows are lengths (EXV..EZV) then angles (EAV..ECV).
@@ -56,11 +57,6 @@ def _axes_dict(machine: Machine, q: np.ndarray) -> dict[str, float]:
     return {name: float(v) for name, v in zip(machine.axis_names, values, strict=True)}
 
 
-def _twist_dict(twist: np.ndarray) -> dict[str, float]:
-    scale = np.where(_ROW_IS_LENGTH, UM_PER_M, URAD_PER_RAD)
-    return {name: float(v) for name, v in zip(TWIST_NAMES, twist * scale, strict=True)}
-
-
 def run_error(args: argparse.Namespace) -> int:
     """Volumetric error twist (SPEC §4) at each ``--at``."""
     machine = load_machine(args)
@@ -70,8 +66,8 @@ def run_error(args: argparse.Namespace) -> int:
     small = machine.twists(Q, small_angle=True)
     report = {
         "units": {"length": "um", "angle": "urad"},
-        "points": [{"axes": _axes_dict(machine, q), "twist": _twist_dict(t),
-                    "twist_small_angle": _twist_dict(s)}
+        "points": [{"axes": _axes_dict(machine, q), "twist": twist_dict(t),
+                    "twist_small_angle": twist_dict(s)}
                    for q, t, s in zip(Q, exact, small, strict=True)],
     }
     if args.json:
