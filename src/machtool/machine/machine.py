@@ -317,14 +317,28 @@ class Machine:
     def _motion_values(self, Q: np.ndarray) -> list:
         return [None if m is None else m.evaluate(Q[:, k]) for k, m in enumerate(self._motions)]
 
+    def _branches(self, Q: np.ndarray, workpiece: batch.Chain, tool: batch.Chain, *,
+                  record: bool = False) -> tuple[batch.ChainResult, batch.ChainResult, list]:
+        """Evaluate the workpiece and tool chains for a chunk (error motions when they have
+        any); returns (W, T, motion values)."""
+        joints = workpiece.joints + tool.joints
+        motion = (self._motion_values(Q)
+                  if any(j.source is batch.Source.MOTION for j in joints) else None)
+        n = Q.shape[0]
+        W = batch.evaluate_chain(workpiece, self._values(workpiece, Q, motion), n, record=record)
+        T = batch.evaluate_chain(tool, self._values(tool, Q, motion), n, record=record)
+        return W, T, motion
+
+    @staticmethod
+    def _relative(W: batch.ChainResult, T: batch.ChainResult) -> tuple[np.ndarray, np.ndarray]:
+        """``(^F T_W)⁻¹ ^F T_t``: (R (3, 3, N), p (3, N))."""
+        return batch.transpose_times(W.R, T.R), batch.transpose_apply(W.R, T.p - W.p)
+
     def _dcl(self, Q0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """^W T_DCL for a chunk of targets: (R (3,3,N), p (3,N))."""
         c = self._compiled
-        n = Q0.shape[0]
-        wp, tool = c.nominal_workpiece, c.nominal_tool
-        W = batch.evaluate_chain(wp, self._values(wp, Q0, None), n)
-        T = batch.evaluate_chain(tool, self._values(tool, Q0, None), n)
-        return batch.transpose_times(W.R, T.R), batch.transpose_apply(W.R, T.p - W.p)
+        W, T, _ = self._branches(Q0, c.nominal_workpiece, c.nominal_tool)
+        return self._relative(W, T)
 
     def desired_cutter_locations(self, targets: np.ndarray) -> DesiredCutterLocations:
         """The DCL of axis commands (nominal machine).
@@ -352,21 +366,16 @@ class Machine:
             ``(R (N, 3, 3), p (N, 3) [m])``.
         """
         Q = self._check_q(np.atleast_2d(Q))
-        if not actual:
-            d = self.desired_cutter_locations(Q)
-            return np.moveaxis(d.rotation, 2, 0), d.translation.T
+        c = self._compiled
+        chains = (c.workpiece, c.tool) if actual else (c.nominal_workpiece, c.nominal_tool)
         R = np.empty((Q.shape[0], 3, 3))
         p = np.empty((Q.shape[0], 3))
-        compiled = self._compiled
         for start in range(0, Q.shape[0], CHUNK):
             q = Q[start:start + CHUNK]
-            motion = self._motion_values(q)
-            W = batch.evaluate_chain(compiled.workpiece,
-                                     self._values(compiled.workpiece, q, motion), q.shape[0])
-            T = batch.evaluate_chain(compiled.tool, self._values(compiled.tool, q, motion),
-                                     q.shape[0])
-            R[start:start + q.shape[0]] = np.moveaxis(batch.transpose_times(W.R, T.R), 2, 0)
-            p[start:start + q.shape[0]] = batch.transpose_apply(W.R, T.p - W.p).T
+            W, T, _ = self._branches(q, *chains)
+            Rq, pq = self._relative(W, T)
+            R[start:start + q.shape[0]] = np.moveaxis(Rq, 2, 0)
+            p[start:start + q.shape[0]] = pq.T
         return R, p
 
     def _error_chunk(self, Q: np.ndarray, dcl: tuple[np.ndarray, np.ndarray, np.ndarray],
@@ -376,12 +385,7 @@ class Machine:
         With ``A = R_W R_D`` (the actual DCL orientation in F): ``R_M = Aᵀ R_t`` and
         ``p_M = Aᵀ (p_t − p_W) − R_Dᵀ p_D``.
         """
-        n = Q.shape[0]
-        motion = self._motion_values(Q)
-        W = batch.evaluate_chain(compiled.workpiece, self._values(compiled.workpiece, Q, motion),
-                                 n, record=record)
-        T = batch.evaluate_chain(compiled.tool, self._values(compiled.tool, Q, motion), n,
-                                 record=record)
+        W, T, motion = self._branches(Q, compiled.workpiece, compiled.tool, record=record)
         RD, _, pD_in_dcl = dcl
         A = batch.times(W.R, RD)
         RM = batch.transpose_times(A, T.R)
@@ -568,10 +572,7 @@ class Machine:
         c = self._compiled
         for _ in range(max_iterations):
             n = Q.shape[0]
-            W = batch.evaluate_chain(c.nominal_workpiece, self._values(c.nominal_workpiece, Q,
-                                                                       None), n, record=True)
-            T = batch.evaluate_chain(c.nominal_tool, self._values(c.nominal_tool, Q, None), n,
-                                     record=True)
+            W, T, _ = self._branches(Q, c.nominal_workpiece, c.nominal_tool, record=True)
             pG = batch.transpose_apply(W.R, T.p - W.p)
             residual = (pG.T - P)
             if np.max(np.abs(residual)) <= tolerance:
