@@ -237,10 +237,15 @@ class PointCompensator:
             return si
         return machine.inverse_kinematics(si[:, self.linear], si[:, self.rotary])
 
-    def program_of(self, machine: Machine, axes: np.ndarray) -> np.ndarray:
-        """Program values [mm, deg] of machine axis commands [m, rad]."""
+    def program_of(self, machine: Machine, axes: np.ndarray,
+                   tip: np.ndarray | None = None) -> np.ndarray:
+        """Program values [mm, deg] of machine axis commands [m, rad].
+
+        ``tip`` is the nominal tool tip in W [m], (N, 3), when the caller has it (TCP frame).
+        """
         if self.options.program_frame is ProgramFrame.TCP:
-            tip = machine.desired_cutter_locations(axes).translation.T  # nominal tip in W
+            if tip is None:
+                tip = machine.desired_cutter_locations(axes).translation.T  # nominal tip in W
             out = axes.copy()
             out[:, self.linear] = tip
             axes = out
@@ -274,7 +279,8 @@ class PointCompensator:
     def run(self, machine: Machine, program: np.ndarray, lines: np.ndarray):
         """Compensate points given in program units; returns (result, compensated program)."""
         targets = self.axes_of(machine, program)
-        result = compensate(machine, targets)
+        dcl = machine.desired_cutter_locations(targets)
+        result = compensate(machine, targets, dcl=dcl)
         correction = result.correction
         compensated = result.compensated
         bad = ~np.all(np.isfinite(compensated), axis=1) | ~np.all(np.isfinite(result.after),
@@ -290,8 +296,8 @@ class PointCompensator:
             raise CompensationError(
                 int(lines[i]), f"correction of {self.axis_names[k]} is "
                 f"{correction[i, k] * scale:.6g} {unit}, above --max-correction",
-                f"at most {self.max_correction[k] * scale:g} {unit}; near a singularity "
-                "(e.g. B = 0) the regular compensation asks for large rotary moves")
+                f"at most {self.max_correction[k] * scale:g} {unit}; check the error file's "
+                "units, or raise the limit if such corrections are expected")
         for k, axis in enumerate(machine.axes):
             outside = (compensated[:, k] < axis.lower - 1e-12) | \
                 (compensated[:, k] > axis.upper + 1e-12)
@@ -305,7 +311,7 @@ class PointCompensator:
         # The program value plus the correction, not a round trip through SI units: a zero
         # correction gives back exactly the program's numbers.
         out = program + (self.program_of(machine, compensated)
-                         - self.program_of(machine, result.nominal))
+                         - self.program_of(machine, result.nominal, dcl.translation.T))
         if not np.all(np.isfinite(out)):
             i = int(np.flatnonzero(~np.all(np.isfinite(out), axis=1))[0])
             raise CompensationError(int(lines[i]), "the compensated program value is not finite")

@@ -20,6 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from machtool.machine import Machine
+from machtool.machine.machine import DesiredCutterLocations
 
 
 @dataclass(frozen=True)
@@ -106,6 +107,7 @@ def compensate(
     tolerance_angle: float = 1e-9,
     max_iterations: int = 12,
     jacobian_updates: int | None = None,
+    dcl: DesiredCutterLocations | None = None,
 ) -> CompensationResult:
     """Regular compensation of axis commands (Eq. 3-17, iterated as in Fig. 3-3).
 
@@ -126,6 +128,8 @@ def compensate(
         max_iterations: Iteration cap; points still moving then have ``converged`` False.
         jacobian_updates: Iterations that re-evaluate the Jacobian (≥ 1); None (default) for
             plain Gauss–Newton, every iteration.
+        dcl: The targets' desired cutter locations, if the caller has them already
+            (:meth:`Machine.desired_cutter_locations`).
 
     Returns:
         The corrected commands with their diagnostics (``iterations`` counts the updates
@@ -135,7 +139,8 @@ def compensate(
     n = Q0.shape[0]
     if jacobian_updates is None:
         jacobian_updates = max_iterations + 1
-    dcl = machine.desired_cutter_locations(Q0)
+    if dcl is None:
+        dcl = machine.desired_cutter_locations(Q0)
     tolerance = np.where(machine.rotary, tolerance_angle, tolerance_length)
     Q = Q0.copy()
     iterations = np.zeros(n, dtype=int)
