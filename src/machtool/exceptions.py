@@ -15,6 +15,11 @@ def _rebuild(cls: type, message: str, state: dict) -> MachtoolError:
     return error
 
 
+def explained(message: str, valid: str | None) -> str:
+    """``message``, followed by what would have been valid when known."""
+    return f"{message} (valid: {valid})" if valid else message
+
+
 class MachtoolError(Exception):
     """Root of every machtool error.
 
@@ -41,10 +46,7 @@ class ErrorFileError(MachtoolError):
         self.entry = entry
         self.reason = reason
         self.valid = valid
-        message = f"{self.file}: {entry}: {reason}"
-        if valid:
-            message += f" (valid: {valid})"
-        super().__init__(message)
+        super().__init__(explained(f"{self.file}: {entry}: {reason}", valid))
 
 
 class UnknownErrorNameError(MachtoolError):
@@ -74,10 +76,7 @@ class MachineDescriptionError(MachtoolError):
         self.file = str(file)
         self.reason = reason
         self.valid = valid
-        message = f"{self.file}: {reason}"
-        if valid:
-            message += f" (valid: {valid})"
-        super().__init__(message)
+        super().__init__(explained(f"{self.file}: {reason}", valid))
 
 
 class AxisValueError(MachtoolError):

@@ -20,7 +20,7 @@ from machtool.errors.catalogue import (
     parse_error_name,
 )
 from machtool.errors.motions import ErrorMotion
-from machtool.exceptions import MachtoolError, UnknownErrorNameError
+from machtool.exceptions import MachtoolError, UnknownErrorNameError, explained
 
 
 class InvalidErrorSetError(MachtoolError):
@@ -36,10 +36,7 @@ class InvalidErrorSetError(MachtoolError):
         self.entry = entry
         self.reason = reason
         self.valid = valid
-        message = f"{entry}: {reason}"
-        if valid:
-            message += f" (valid: {valid})"
-        super().__init__(message)
+        super().__init__(explained(f"{entry}: {reason}", valid))
 
 
 def _empty() -> Mapping:

@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from machtool.errors.catalogue import AXES, COMPONENTS
-from machtool.exceptions import MachtoolError
+from machtool.exceptions import MachtoolError, explained
 
 #: One turn [rad].
 TWO_PI = 2.0 * math.pi
@@ -61,10 +61,7 @@ class InvalidErrorMotionError(MachtoolError):
         self.row = row
         self.valid = valid
         where = f" (row {row})" if row is not None else ""
-        message = f"error motion of axis {self.axis}{where}: {reason}"
-        if valid:
-            message += f" (valid: {valid})"
-        super().__init__(message)
+        super().__init__(explained(f"error motion of axis {self.axis}{where}: {reason}", valid))
 
 
 class ErrorMotion(ABC):
