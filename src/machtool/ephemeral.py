@@ -51,8 +51,6 @@ from machtool.gcode import (
     ProgramWriter,
     ReaderOptions,
     WriterOptions,
-    lex_line,
-    split_line_ending,
 )
 from machtool.machine import Machine, MachineDescription, load_machine_description
 from machtool.units import DEG_PER_RAD, MM_PER_M, UM_PER_M, URAD_PER_RAD
@@ -342,10 +340,8 @@ class _KnownAxes:
     ``assumed`` (by default the rotary axes, at 0) count as known from the start.
     """
 
-    def __init__(self, axes: Sequence[str], reader: ProgramReader,
-                 assumed: Sequence[str] = ()) -> None:
+    def __init__(self, axes: Sequence[str], assumed: Sequence[str] = ()) -> None:
         self.missing = set(axes) - set(assumed)
-        self.reader = reader
 
     def known(self, block: Block) -> bool:
         """Update with a MOTION block; True if its pose is fully known.
@@ -354,10 +350,7 @@ class _KnownAxes:
         from an unknown position is still unknown.
         """
         if self.missing and not block.incremental:
-            text, _ = split_line_ending(block.raw)
-            lexed = lex_line(text, dialect=self.reader.dialect, file=self.reader.file,
-                             line=block.line)
-            self.missing.difference_update(lexed.letters)
+            self.missing.difference_update(block.letters)
         return not self.missing
 
 
@@ -757,7 +750,7 @@ def _compensate_program(machines: MachineSet, source: str | os.PathLike[str],
             assumed = ([a for a, r in zip(compensator.axis_names, compensator.rotary,
                                           strict=True) if r]
                        if options.rotary_start_known else [])
-            known = _KnownAxes(compensator.axis_names, reader, assumed)
+            known = _KnownAxes(compensator.axis_names, assumed)
             if jobs == 0:
                 for chunk in chunks:
                     motion, unknown = _split_known(chunk, known)

@@ -429,3 +429,10 @@ def test_streaming_memory_stays_flat() -> None:
     _, peak = tracemalloc.get_traced_memory()
     tracemalloc.stop()
     assert peak < 3_000_000
+
+
+def test_block_letters_name_the_words_not_the_comments() -> None:
+    text = "G0 X1 Y2 Z3 B4 C5\nG1 X  16.339 (c) Y2.;\nx1y2 (X9 Z3)\nN10 G1 X5 F100\n"
+    blocks = list(ProgramReader(text, axes=("X", "Y", "Z", "B", "C")).blocks())
+    assert [b.letters for b in blocks] == [
+        ("G", "X", "Y", "Z", "B", "C"), ("G", "X", "Y"), ("X", "Y"), ("N", "G", "X", "F")]

@@ -71,6 +71,12 @@ class Block:
     _plan: Any = field(default=None, repr=False, compare=False)
 
     @property
+    def letters(self) -> tuple[str, ...]:
+        """Upper-case letters of the block's words, in order (comments excluded)."""
+        words = self._toks if self._toks is not None else (self._segs or [])[1::2]
+        return tuple(w[:1].upper() for w in words)
+
+    @property
     def end(self) -> tuple[float, ...]:
         """Absolute axis values after the block [mm, deg] (``start`` if it moves nothing)."""
         return self.points[-1] if self.points else self.start
