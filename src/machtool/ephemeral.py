@@ -52,6 +52,7 @@ from machtool.gcode import (
     ReaderOptions,
     WriterOptions,
 )
+from machtool.gcode.runs import LineRun
 from machtool.machine import Machine, MachineDescription, load_machine_description
 from machtool.units import DEG_PER_RAD, MM_PER_M, UM_PER_M, URAD_PER_RAD
 from machtool.volumetric import TWIST_NAMES
@@ -227,6 +228,7 @@ class PointCompensator:
         self.linear = np.flatnonzero(~self.rotary)
         self.max_correction = np.where(self.rotary, options.max_correction_angle / DEG_PER_RAD,
                                        options.max_correction_length / MM_PER_M)
+        self._reach: dict[Machine, float] = {}  # see length_bounds [mm]
 
     def axes_of(self, machine: Machine, program: np.ndarray) -> np.ndarray:
         """Machine axis commands [m, rad] of program points [mm, deg]."""
@@ -249,19 +251,30 @@ class PointCompensator:
             axes = out
         return _si_to_program(axes, self.rotary)
 
-    def path_lengths(self, machine: Machine, start: np.ndarray, end: np.ndarray) -> np.ndarray:
+    def path_lengths(self, machine: Machine, start: np.ndarray, end: np.ndarray, *,
+                     skip_below: float = 0.0) -> np.ndarray:
         """Tool-tip path length relative to the workpiece of axis-space (or TCP) segments [mm].
+
+        Segments that turn a rotary axis are measured along 8 sub-chords of the nominal
+        tool-tip path. With ``skip_below`` > 0, a segment whose length is provably below it
+        (:meth:`length_bounds`) is not measured and gets NaN.
 
         Args:
             machine: Nominal geometry to use.
             start: Segment starts in program units [mm, deg], (M, n).
             end: Segment ends, (M, n).
+            skip_below: Length under which a segment needs no estimate [mm].
         """
         linear_program = np.linalg.norm((end - start)[:, self.linear], axis=1)
         if self.options.program_frame is ProgramFrame.TCP:
             return linear_program
         moving_rotary = np.any(end[:, self.rotary] != start[:, self.rotary], axis=1)
         lengths = linear_program.copy()
+        if skip_below > 0 and np.any(moving_rotary):
+            rows = np.flatnonzero(moving_rotary)
+            short = self.length_bounds(machine, start[rows], end[rows]) < skip_below
+            lengths[rows[short]] = np.nan
+            moving_rotary[rows[short]] = False
         if np.any(moving_rotary):
             s, e = start[moving_rotary], end[moving_rotary]
             samples = 8
@@ -273,6 +286,38 @@ class PointCompensator:
             lengths[moving_rotary] = np.sum(np.linalg.norm(np.diff(tips, axis=0), axis=2),
                                             axis=0) * MM_PER_M
         return lengths
+
+    def length_bounds(self, machine: Machine, start: np.ndarray, end: np.ndarray
+                      ) -> np.ndarray:
+        """Upper bounds of the nominal tool-tip path lengths of axis-space segments [mm].
+
+        Along a segment the tip moves relative to the workpiece at most
+        ``Σ |dq_linear| + Σ |dθ_rotary| · r``, ``r`` the largest distance of the tip from a
+        rotary axis line; ``r`` is at most the sum of the lengths of every fixed offset of the
+        kinematic chain (joint placements, workpiece and tool frames) plus the largest linear
+        axis values of the segment (triangle inequality along the chain). The bound is what
+        lets :func:`compensate_program` skip the sampled estimate of short moves: the estimate
+        never exceeds the true length.
+
+        Args:
+            machine: Nominal geometry to use.
+            start: Segment starts in program units [mm, deg], (M, n).
+            end: Segment ends, (M, n).
+        """
+        reach = self._reach.get(machine)
+        if reach is None:
+            model = machine.model
+            frames = (machine.description.workpiece_frame, machine.description.tool_frame)
+            reach = (sum(float(np.linalg.norm(p.translation)) for p in model.jointPlacements)
+                     + sum(float(np.linalg.norm(model.frames[model.getFrameId(f)]
+                                                .placement.translation)) for f in frames)
+                     ) * MM_PER_M
+            self._reach[machine] = reach
+        lin, rot = self.linear, self.rotary
+        step = end - start
+        radius = reach + np.sum(np.maximum(np.abs(start[:, lin]), np.abs(end[:, lin])), axis=1)
+        return (np.sum(np.abs(step[:, lin]), axis=1)
+                + np.sum(np.abs(step[:, rot]), axis=1) / DEG_PER_RAD * radius)
 
     def run(self, machine: Machine, program: np.ndarray, lines: np.ndarray):
         """Compensate points given in program units; returns (result, compensated program)."""
@@ -354,17 +399,6 @@ class _KnownAxes:
         return not self.missing
 
 
-def _chunks(blocks: Iterator[Block], size: int) -> Iterator[list[Block]]:
-    chunk: list[Block] = []
-    for block in blocks:
-        chunk.append(block)
-        if len(chunk) >= size:
-            yield chunk
-            chunk = []
-    if chunk:
-        yield chunk
-
-
 @dataclass
 class _ChunkInput:
     """The motion blocks of one chunk as arrays (what a worker process needs).
@@ -424,8 +458,53 @@ class _ChunkOutput:
     split_points: int = 0
 
 
-def _chunk_input(motion_blocks: Sequence[Block], options: EphemeralOptions, n_axes: int
+def _chunk_input(motion: Sequence[Block | LineRun], options: EphemeralOptions, n_axes: int
                  ) -> _ChunkInput:
+    """The arrays of a chunk's motion items (Blocks and LineRuns), in order."""
+    pieces: list[_ChunkInput] = []
+    blocks: list[Block] = []
+    for item in motion:
+        if isinstance(item, LineRun):
+            if blocks:
+                pieces.append(_blocks_input(blocks, options, n_axes))
+                blocks = []
+            pieces.append(_run_input(item, options))
+        else:
+            blocks.append(item)
+    if blocks:
+        pieces.append(_blocks_input(blocks, options, n_axes))
+    if len(pieces) == 1:
+        return pieces[0]
+    offsets = np.cumsum([0] + [len(p.lines) for p in pieces[:-1]])
+    return _ChunkInput(
+        lines=np.concatenate([p.lines for p in pieces]),
+        rapid=np.concatenate([p.rapid for p in pieces]),
+        feeds=np.concatenate([p.feeds for p in pieces]),
+        inverse_time=np.concatenate([p.inverse_time for p in pieces]),
+        tools=np.concatenate([p.tools for p in pieces]),
+        starts=np.concatenate([p.starts for p in pieces]),
+        ends=np.concatenate([p.ends for p in pieces]),
+        segment_block=np.concatenate([p.segment_block + o for p, o in zip(pieces, offsets,
+                                                                           strict=True)]),
+    )
+
+
+def _run_input(run: LineRun, options: EphemeralOptions) -> _ChunkInput:
+    k = len(run)
+    state = run.state
+    if options.tool_length is not None:
+        tool = options.tool_length
+    else:
+        tool = math.nan if state.tool is None else options.tool_table.get(state.tool, math.nan)
+    return _ChunkInput(
+        lines=run.lines, rapid=run.motion == 0, feeds=run.feed,
+        inverse_time=np.full(k, state.feed_mode is FeedMode.INVERSE_TIME),
+        tools=np.full(k, tool, dtype=float), starts=run.starts, ends=run.ends,
+        segment_block=np.arange(k))
+
+
+def _blocks_input(motion_blocks: Sequence[Block], options: EphemeralOptions, n_axes: int
+                  ) -> _ChunkInput:
     starts: list[tuple[float, ...]] = []
     ends: list[tuple[float, ...]] = []
     segment_block: list[int] = []
@@ -466,20 +545,30 @@ def _chunk_input(motion_blocks: Sequence[Block], options: EphemeralOptions, n_ax
     )
 
 
+def _measure(compensator: PointCompensator, data: _ChunkInput, tools: np.ndarray,
+             rows: np.ndarray, lengths: np.ndarray, skip_below: float) -> None:
+    """Path lengths of segments ``rows`` into ``lengths``, per tool length."""
+    for tool in np.unique(tools[rows]):
+        at = rows[np.isnan(tools[rows]) if np.isnan(tool) else tools[rows] == tool]
+        machine = compensator.machines.get(None if np.isnan(tool) else float(tool))
+        lengths[at] = compensator.path_lengths(machine, data.starts[at], data.ends[at],
+                                               skip_below=skip_below)
+
+
 def _split(compensator: PointCompensator, data: _ChunkInput
            ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, int]:
     """Points to compensate: (program (M, n), point_block (M,), inserted (M,), feeds (M,),
     number of points inserted by splitting)."""
     options = compensator.options
-    lengths = np.zeros(len(data.ends))
+    lengths = np.zeros(len(data.ends))  # feed moves only [mm]
     tools = data.tools[data.segment_block]
-    for tool in np.unique(tools):
-        mask = (np.isnan(tools) if np.isnan(tool) else tools == tool)
-        machine = compensator.machines.get(None if np.isnan(tool) else float(tool))
-        lengths[mask] = compensator.path_lengths(machine, data.starts[mask], data.ends[mask])
     feed_move = ~data.rapid[data.segment_block]
     if options.max_segment > 0:
-        parts = np.where(feed_move, np.maximum(1, np.ceil(lengths / options.max_segment - 1e-9)),
+        _measure(compensator, data, tools, np.flatnonzero(feed_move), lengths,
+                 options.max_segment)
+        # NaN: provably shorter than max_segment, not measured (one part).
+        parts = np.where(feed_move & ~np.isnan(lengths),
+                         np.maximum(1, np.ceil(lengths / options.max_segment - 1e-9)),
                          1).astype(int)
     else:
         parts = np.ones(len(lengths), dtype=int)
@@ -509,6 +598,8 @@ def _split(compensator: PointCompensator, data: _ChunkInput
     in_split = split_block[point_block]
     g93 = data.inverse_time[point_block] & in_split & ~np.isnan(block_feed)
     if np.any(g93):
+        unmeasured = np.flatnonzero(split_block[data.segment_block] & np.isnan(lengths))
+        _measure(compensator, data, tools, unmeasured, lengths, 0.0)
         block_length = np.bincount(data.segment_block, weights=lengths,
                                    minlength=len(data.lines))
         part_length = (lengths / parts)[point_segment]
@@ -548,8 +639,8 @@ def _compensate_chunk(compensator: PointCompensator, data: _ChunkInput) -> _Chun
     return out
 
 
-def _write_chunk(chunk: Sequence[Block], result: _ChunkOutput | None, writer: ProgramWriter,
-                 summary: EphemeralSummary, report: _Report | None,
+def _write_chunk(chunk: Sequence[Block | LineRun], result: _ChunkOutput | None,
+                 writer: ProgramWriter, summary: EphemeralSummary, report: _Report | None,
                  compensator: PointCompensator, unknown: frozenset[int] = frozenset()) -> None:
     """Write one chunk in source order and account for it.
 
@@ -557,19 +648,22 @@ def _write_chunk(chunk: Sequence[Block], result: _ChunkOutput | None, writer: Pr
     unchanged.
     """
     if result is not None and len(result.point_block):
-        # One conversion per chunk: the loop below runs once per block and must stay in Python
-        # objects (a numpy call costs microseconds).
-        bounds = np.searchsorted(result.point_block,
-                                 np.arange(result.point_block[-1] + 2)).tolist()
-        program = result.program.tolist()
-        inserted = result.inserted.tolist()
+        bounds_array = np.searchsorted(result.point_block,
+                                       np.arange(result.point_block[-1] + 2))
         has_feed = ~np.isnan(result.feeds)
-        feeds = [f if h else None for f, h in zip(result.feeds.tolist(), has_feed.tolist(),
-                                                   strict=True)]
-        block_has_feed = np.add.reduceat(has_feed, bounds[:-1]).tolist() \
-            if len(bounds) > 1 else []
+        block_has_feed = (np.add.reduceat(has_feed, bounds_array[:-1]).tolist()
+                          if len(bounds_array) > 1 else [])
+        bounds = bounds_array.tolist()
+    lists = None
     index = 0
     for block in chunk:
+        if isinstance(block, LineRun):
+            k = len(block)
+            summary.blocks += k
+            writer.motion_run(block, result.program, bounds=bounds_array[index:index + k + 1],
+                              feeds=result.feeds, inserted=result.inserted)
+            index += k
+            continue
         summary.blocks += 1
         if block.kind is BlockKind.MOTION and block.line in unknown:
             writer.motion(block, block.points)
@@ -578,6 +672,13 @@ def _write_chunk(chunk: Sequence[Block], result: _ChunkOutput | None, writer: Pr
                 (block.line, "not compensated: the position of an axis the program has not "
                  "commanded yet is unknown"))
         elif block.kind is BlockKind.MOTION:
+            if lists is None:
+                # One conversion per chunk: this loop runs once per block and must stay in
+                # Python objects (a numpy call costs microseconds).
+                lists = (result.program.tolist(), result.inserted.tolist(),
+                         [f if h else None for f, h in zip(result.feeds.tolist(),
+                                                            has_feed.tolist(), strict=True)])
+            program, inserted, feeds = lists
             lo, hi = bounds[index], bounds[index + 1]
             writer.motion(block, program[lo:hi],
                           feeds=feeds[lo:hi] if block_has_feed[index] else None,
@@ -605,8 +706,10 @@ def _write_chunk(chunk: Sequence[Block], result: _ChunkOutput | None, writer: Pr
     summary.mean_iterations += float(result.iterations.sum())
     if report is not None:
         rotary = compensator.rotary
-        motion_lines = np.array([b.line for b in chunk
-                                 if b.kind is BlockKind.MOTION and b.line not in unknown])
+        motion_lines = np.concatenate(
+            [b.lines if isinstance(b, LineRun) else np.array([b.line])
+             for b in chunk if b.kind is BlockKind.MOTION and
+             (isinstance(b, LineRun) or b.line not in unknown)])
         report.lines.append(motion_lines[result.point_block])
         report.inserted.append(result.inserted)
         report.nominal.append(_si_to_program(result.nominal, rotary))
@@ -746,14 +849,14 @@ def _compensate_program(machines: MachineSet, source: str | os.PathLike[str],
                                    options=options.writer)
             n_axes = len(compensator.axis_names)
             jobs = _jobs(options, source)
-            chunks = _chunks(reader.blocks(), options.chunk_blocks)
+            chunks = reader.batches(options.chunk_blocks)
             assumed = ([a for a, r in zip(compensator.axis_names, compensator.rotary,
                                           strict=True) if r]
                        if options.rotary_start_known else [])
             known = _KnownAxes(compensator.axis_names, assumed)
             if jobs == 0:
-                for chunk in chunks:
-                    motion, unknown = _split_known(chunk, known)
+                for items in chunks:
+                    chunk, motion, unknown = _split_known(items, known)
                     result = (_compensate_chunk(compensator,
                                                 _chunk_input(motion, options, n_axes))
                               if motion else None)
@@ -772,23 +875,33 @@ def _compensate_program(machines: MachineSet, source: str | os.PathLike[str],
     return summary
 
 
-def _split_known(chunk: Sequence[Block], known: _KnownAxes
-                 ) -> tuple[list[Block], frozenset[int]]:
-    """Motion blocks to compensate, and the lines of those whose pose is not known yet."""
+def _split_known(chunk: list[Block | LineRun], known: _KnownAxes
+                 ) -> tuple[list[Block | LineRun], list[Block | LineRun], frozenset[int]]:
+    """(the chunk, its motion items to compensate, lines of motion blocks whose pose is not
+    known yet). Runs met before every axis is known are taken apart into Blocks."""
     kind = BlockKind.MOTION
     if not known.missing:  # the common case: every axis known since earlier chunks
-        return [b for b in chunk if b.kind is kind], frozenset()
-    motion, unknown = [], []
-    for block in chunk:
-        if block.kind is kind:
-            if known.known(block):
-                motion.append(block)
-            else:
-                unknown.append(block.line)
-    return motion, frozenset(unknown)
+        return chunk, [b for b in chunk if b.kind is kind], frozenset()
+    items: list[Block | LineRun] = []
+    motion: list[Block | LineRun] = []
+    unknown: list[int] = []
+    for item in chunk:
+        if not known.missing:
+            items.append(item)
+            if item.kind is kind:
+                motion.append(item)
+            continue
+        for block in item.blocks() if isinstance(item, LineRun) else (item,):
+            items.append(block)
+            if block.kind is kind:
+                if known.known(block):
+                    motion.append(block)
+                else:
+                    unknown.append(block.line)
+    return items, motion, frozenset(unknown)
 
 
-def _pipelined(chunks: Iterator[list[Block]], known: _KnownAxes, jobs: int,
+def _pipelined(chunks: Iterator[list[Block | LineRun]], known: _KnownAxes, jobs: int,
                machines: MachineSet,
                options: EphemeralOptions, compensator: PointCompensator, writer: ProgramWriter,
                summary: EphemeralSummary, report: _Report | None) -> None:
@@ -803,8 +916,8 @@ def _pipelined(chunks: Iterator[list[Block]], known: _KnownAxes, jobs: int,
             initargs=(str(machines.name), dict(errors.link_errors), dict(errors.error_motions),
                       errors.source, options)) as pool:
         pending: deque = deque()
-        for chunk in chunks:
-            motion, unknown = _split_known(chunk, known)
+        for items in chunks:
+            chunk, motion, unknown = _split_known(items, known)
             future = (pool.submit(_run_worker, _chunk_input(motion, options, n_axes))
                       if motion else None)
             pending.append((chunk, future, unknown))

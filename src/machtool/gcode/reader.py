@@ -55,6 +55,8 @@ from dataclasses import dataclass, replace
 from itertools import chain, islice
 from operator import itemgetter
 
+import numpy as np
+
 from machtool.exceptions import AxisValueError, GcodeError, UnsupportedBlockError
 from machtool.gcode.arcs import (
     DEFAULT_RADIUS_TOLERANCE,
@@ -66,6 +68,7 @@ from machtool.gcode.block import Block, BlockKind
 from machtool.gcode.dialects import Dialect, guess_dialect
 from machtool.gcode.lexer import lex_line
 from machtool.gcode.modal import FeedMode, ModalState, Motion, Plane
+from machtool.gcode.runs import MIN_RUN, LineRun, LineScan, scan_lines
 
 __all__ = ["ROTARY_LETTERS", "ProgramReader", "ReaderOptions"]
 
@@ -223,6 +226,9 @@ class ReaderOptions:
             G21 and 0.0002 in (0.00508 mm) under G20, i.e. twice the last digit of a program
             written with 3 (mm) or 4 (inch) decimals, so that rounded end points and centres pass.
         relative_radius_tolerance: Largest relative difference of an arc's start and end radius.
+        line_runs: In :meth:`ProgramReader.batches`, read runs of simple motion lines as arrays
+            (:mod:`machtool.gcode.runs`); False reads every line as a Block (same meaning,
+            slower).
     """
 
     dialect: Dialect = Dialect.AUTO
@@ -233,6 +239,7 @@ class ReaderOptions:
     initial: Mapping[str, float] | None = None
     radius_tolerance: float | None = None
     relative_radius_tolerance: float = DEFAULT_RELATIVE_RADIUS_TOLERANCE
+    line_runs: bool = True
 
     def __post_init__(self) -> None:
         if not isinstance(self.dialect, Dialect):
@@ -377,6 +384,29 @@ class ProgramReader:
             UnsupportedBlockError: A block uses an unsupported feature (unless
                 ``passthrough_unknown``).
         """
+        return self._blocks(self._start())
+
+    def batches(self, size: int = 20_000) -> Iterator[list[Block | LineRun]]:
+        """Yield the program in groups of at most ``size`` source lines, in order, streaming.
+
+        Each group is a list of :class:`~machtool.gcode.Block` objects and
+        :class:`~machtool.gcode.runs.LineRun` objects: runs of consecutive simple motion lines
+        (at least 32) read as arrays, which mean exactly what their lines read one by one
+        (:meth:`blocks`) mean. With ``line_runs=False`` in the options, only Blocks.
+
+        Args:
+            size: Source lines per group.
+
+        Raises:
+            GcodeError: As :meth:`blocks`.
+            UnsupportedBlockError: As :meth:`blocks`.
+        """
+        if isinstance(size, bool) or not isinstance(size, int) or size < 1:
+            raise _options_error(f"size={size!r}", "must be a positive integer")
+        lines = iter(self._start())
+        return self._batches(lines, size)
+
+    def _start(self) -> Iterable[str]:
         if self._started:
             raise GcodeError(self.file, 0, "", "a ProgramReader can be iterated only once")
         self._started = True
@@ -386,7 +416,67 @@ class ProgramReader:
             head = list(islice(it, _GUESS_LINES))
             self._dialect = guess_dialect(head, max_lines=_GUESS_LINES)
             lines = chain(head, it)
-        return self._blocks(lines)
+        return lines
+
+    def _batches(self, lines: Iterator[str], size: int) -> Iterator[list[Block | LineRun]]:
+        n = 0
+        runs = self.options.line_runs
+        while True:
+            group = list(islice(lines, size))
+            if not group:
+                return
+            items: list[Block | LineRun] = []
+            scan = scan_lines(group, self.axes, self._shape) if runs else None
+            if scan is None or not scan.valid.any():
+                items.extend(self._blocks(group, n))
+            else:
+                self._group(group, n, scan, items)
+            n += len(group)
+            yield items
+
+    def _group(self, group: list[str], n: int, scan: LineScan, items: list) -> None:
+        """Read one group: runs of valid lines as LineRuns, the rest line by line."""
+        valid = scan.valid
+        edges = np.flatnonzero(np.diff(np.r_[0, valid.view(np.int8), 0]))
+        row = np.cumsum(valid) - valid  # index of each valid line in the scan's arrays
+        done = 0
+        for a, b in zip(edges[0::2].tolist(), edges[1::2].tolist(), strict=True):
+            if b - a < MIN_RUN:
+                continue
+            if done < a:
+                items.extend(self._blocks(group[done:a], n + done))
+            fast_ok, _, plain, _, _, _ = self._fast_state()
+            if fast_ok and plain:
+                items.append(self._run(group, n, a, b, scan, int(row[a])))
+            else:
+                items.extend(self._blocks(group[a:b], n + a))
+            done = b
+        if done < len(group):
+            items.extend(self._blocks(group[done:], n + done))
+
+    def _run(self, group: list[str], n: int, a: int, b: int, scan: LineScan, r: int) -> LineRun:
+        """The LineRun of lines ``a:b`` of a group (their scan rows start at ``r``)."""
+        k = b - a
+        ends = scan.ends[r : r + k]
+        mword = scan.mword[r : r + k]
+        fvalue = scan.fvalue[r : r + k]
+        index = np.arange(k)
+        stated = np.maximum.accumulate(np.where(mword >= 0, index, -1))
+        motion = np.where(stated >= 0, mword[np.maximum(stated, 0)], self._motion).astype(np.int8)
+        has_f = ~np.isnan(fvalue)
+        with_f = np.maximum.accumulate(np.where(has_f, index, -1))
+        initial = np.nan if self._feed_raw is None else self._feed_raw
+        feed = np.where(with_f >= 0, fvalue[np.maximum(with_f, 0)], initial)
+        run = LineRun(
+            first_line=n + a + 1, raws=group[a:b], start=self._pos, ends=ends, motion=motion,
+            mword=mword, feed=feed, spans=scan.spans[r : r + k], state=self._snap,
+            shape_of=self._shape,
+        )  # fmt: skip
+        self._pos = tuple(ends[-1].tolist())
+        self._motion = int(motion[-1])
+        if with_f[-1] >= 0:
+            self._feed_raw = float(feed[-1])
+        return run
 
     def _shape(self, key: str) -> Shape | None:
         """The plan of a fast line whose word letters are ``key`` (``None``: not fast)."""
@@ -412,7 +502,7 @@ class ProgramReader:
         self._shapes[key] = plan
         return plan
 
-    def _blocks(self, lines: Iterable[str]) -> Iterator[Block]:
+    def _blocks(self, lines: Iterable[str], n: int = 0) -> Iterator[Block]:
         isfinite = math.isfinite
         copy_kind = BlockKind.COPY
         motion_kind = BlockKind.MOTION
@@ -422,7 +512,6 @@ class ProgramReader:
         head = _HEAD
         tail = _TAIL
         slow = self._slow
-        n = 0
         # Local copies of the state used by the fast path; re-read after every slow block.
         pos = self._pos
         motion = self._motion

@@ -47,10 +47,13 @@ from dataclasses import dataclass
 from operator import itemgetter, sub
 from typing import NamedTuple, TextIO
 
+import numpy as np
+
 from machtool.exceptions import AxisValueError, GcodeError
 from machtool.gcode.block import Block, BlockKind
 from machtool.gcode.modal import FeedMode
 from machtool.gcode.reader import AXIS_LETTERS, ROTARY_LETTERS
+from machtool.gcode.runs import LineRun
 
 __all__ = ["ProgramWriter", "WriterOptions", "format_number"]
 
@@ -247,6 +250,11 @@ class ProgramWriter:
         self._hot_state_ok = False
         self._pos_rounded = True
         self._nax = len(axes_t)
+        # Array path of LineRuns: every axis in machine order, the mm decimals.
+        self._run_fmt = " ".join(
+            f"{a}{spec}" for a, spec in zip(axes_t, self._spec_mm, strict=True)
+        )
+        self._near_run = min(self._near_mm)
         self.lines_written = 0
 
     # ------------------------------------------------------------------ public
@@ -367,6 +375,124 @@ class ProgramWriter:
                             self._src_f = block.feed
                             return
         self._motion_general(block, points, feeds, inserted)
+
+    def motion_run(
+        self,
+        run: LineRun,
+        points: np.ndarray,
+        *,
+        bounds: np.ndarray | None = None,
+        feeds: np.ndarray | None = None,
+        inserted: np.ndarray | None = None,
+    ) -> None:
+        """Write a :class:`~machtool.gcode.runs.LineRun` through new points, as arrays.
+
+        The output is what :meth:`motion` writes for each line's Block
+        (:meth:`~machtool.gcode.runs.LineRun.block`): lines with one point whose values all
+        equal the source's, or all differ from it by at least one unit of the last decimal, are
+        formatted as a whole (one ``%`` operation per run); every other line (inserted points,
+        values near the source's or near ``-0``, a writer state the hot path does not cover) is
+        handed to :meth:`motion`.
+
+        Args:
+            run: The run read from the source.
+            points: Absolute axis values [mm, deg], (M, n) in machine order (compensated).
+            bounds: Line i's points are ``points[bounds[i]:bounds[i + 1]]``, (k + 1,); default
+                one point per line.
+            feeds: F per point as in :meth:`motion`, NaN for none, (M,); default none.
+            inserted: Marker per point as in :meth:`motion`, (M,); default all but each line's
+                last.
+
+        Raises:
+            GcodeError: As :meth:`motion`.
+        """
+        k = len(run)
+        points = np.asarray(points, dtype=float)
+        if bounds is None:
+            if len(points) != k:
+                raise GcodeError(
+                    self.file, run.first_line, run.raws[0].rstrip("\r\n"),
+                    f"a run of {k} lines needs {k} points, not {len(points)}",
+                )  # fmt: skip
+            last = points
+            single = np.ones(k, dtype=bool)
+        else:
+            bounds = np.asarray(bounds)
+            last = points[bounds[1:] - 1]
+            single = np.diff(bounds) == 1
+        if feeds is not None:
+            single &= np.isnan(feeds[bounds[1:] - 1] if bounds is not None else feeds)
+        ends = run.ends
+        delta = np.abs(last - ends)
+        same = np.all(last == ends, axis=1)
+        # Lines the array path writes: one point, all values equal or all at least one unit
+        # of the last decimal away, finite, none formatted as "-0.0..." (the hot path's test).
+        ok = single & (same | (np.min(delta, axis=1) >= self._near_run))
+        ok &= np.all(np.isfinite(last), axis=1)
+        ok &= ~np.any((last < 0.0) & (last > -0.1 - 1e-6), axis=1)
+        if self._strip or run.state.inch or run.state.incremental or len(ends[0]) != self._nax:
+            ok[:] = False
+        fallback = np.flatnonzero(~ok).tolist()
+        i = 0
+        for stop in [*fallback, k]:
+            while i < stop and not (
+                self._hot_ok and (self._out_motion is None or run.mword[i] >= 0)
+            ):
+                self._run_line(run, i, points, bounds, feeds, inserted)
+                i += 1
+            if i < stop:
+                self._write_run_lines(run, i, stop, last, same)
+                i = stop
+            if stop < k:
+                self._run_line(run, stop, points, bounds, feeds, inserted)
+                i = stop + 1
+
+    def _write_run_lines(
+        self, run: LineRun, a: int, b: int, last: np.ndarray, same: np.ndarray
+    ) -> None:
+        """Lines a:b of a run through the array path (one % format for all of them)."""
+        fmt = self._run_fmt
+        raws = run.raws[a:b]
+        same_list = same[a:b].tolist()
+        spans = run.spans[a:b].tolist()
+        templates = [
+            raw if eq else raw[:lo] + fmt + raw[hi:]
+            for raw, eq, (lo, hi) in zip(raws, same_list, spans, strict=True)
+        ]
+        values = last[a:b][~same[a:b]]
+        self._write("".join(templates) % tuple(values.ravel().tolist()))
+        self.lines_written += b - a
+        j = b - 1
+        if same_list[-1]:
+            self._pos = tuple(run.ends[j].tolist())
+            self._pos_rounded = True
+        else:
+            self._pos = tuple(last[j].tolist())
+            self._pos_rounded = False
+        self._out_motion = None
+        feed = float(run.feed[j])
+        self._src_f = None if feed != feed else feed
+
+    def _run_line(
+        self,
+        run: LineRun,
+        i: int,
+        points: np.ndarray,
+        bounds: np.ndarray | None,
+        feeds: np.ndarray | None,
+        inserted: np.ndarray | None,
+    ) -> None:
+        """Line i of a run through :meth:`motion`."""
+        lo, hi = (i, i + 1) if bounds is None else (int(bounds[i]), int(bounds[i + 1]))
+        line_feeds = None
+        if feeds is not None:
+            f = feeds[lo:hi]
+            if not np.all(np.isnan(f)):
+                line_feeds = [None if v != v else v for v in f.tolist()]
+        self.motion(
+            run.block(i), points[lo:hi].tolist(), feeds=line_feeds,
+            inserted=None if inserted is None else inserted[lo:hi].tolist(),
+        )  # fmt: skip
 
     def _motion_general(
         self,

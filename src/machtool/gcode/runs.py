@@ -1,0 +1,289 @@
+"""Runs of simple motion lines, read and written as arrays (the vectorised text path).
+
+CAM output is mostly lines like ``X12.3456 Y-4.5 Z100. B30.12345 C-170.5``: single-spaced words
+of every machine axis in machine order, perhaps with a leading N, a G0/G1 and an F. Read one by
+one, each such line costs microseconds of Python; :func:`scan_lines` checks and parses thousands
+of them at once with numpy, and :class:`~machtool.gcode.ProgramReader` returns consecutive ones
+as one :class:`LineRun` (arrays instead of :class:`~machtool.gcode.Block` objects), which the
+pipeline compensates and :meth:`~machtool.gcode.ProgramWriter.motion_run` writes back as arrays.
+
+The scanner accepts a strict subset of what the reader's per-line path reads the same way, so a
+run means exactly what its lines read one by one would (:meth:`LineRun.block` builds that
+Block, and the writer falls back to it for any line it cannot write as an array):
+
+- ASCII only; words ``letter [sign] digits-with-at-most-one-point`` (at least one digit), the
+  letters upper-case machine axes, F, G or N; single spaces between words, none at the ends; the
+  line ends with ``\\n`` or ``\\r\\n``;
+- the word letters form a *direct* reader shape (see ``reader.Shape``): every machine axis once,
+  contiguous and in machine order, N only first;
+- G is 0 or 1, F is not negative, every number is finite.
+
+Numbers are parsed by ``numpy.fromstring``, which rounds decimal text to the nearest double as
+``float`` does.
+"""
+
+from __future__ import annotations
+
+import functools
+import warnings
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from itertools import compress
+
+import numpy as np
+
+from machtool.gcode.block import Block, BlockKind
+from machtool.gcode.modal import ModalState, Motion
+
+__all__ = ["LineRun", "LineScan", "scan_lines"]
+
+#: Runs shorter than this are read line by line (a run's fixed cost is tens of microseconds).
+MIN_RUN = 32
+
+# Character classes of the scanner.
+_OTHER, _LETTER, _DIGIT, _DOT, _SIGN, _SPACE, _CR, _LF = range(8)
+_ALLOWED_NEXT = {
+    _LETTER: (_DIGIT, _DOT, _SIGN),
+    _SIGN: (_DIGIT, _DOT),
+    _DIGIT: (_DIGIT, _DOT, _SPACE, _CR, _LF),
+    _DOT: (_DIGIT, _SPACE, _CR, _LF),
+    _SPACE: (_LETTER,),
+    _CR: (_LF,),
+    _LF: (_LETTER,),
+}
+_PAIR_OK = np.zeros(64, dtype=bool)
+for _a, _nexts in _ALLOWED_NEXT.items():
+    for _b in _nexts:
+        _PAIR_OK[_a * 8 + _b] = True
+_MOTIONS = (Motion.RAPID, Motion.LINEAR)
+
+
+@functools.lru_cache(maxsize=16)
+def _class_table(letters: str) -> bytes:
+    table = bytearray(256)  # _OTHER
+    for ch in letters:
+        table[ord(ch)] = _LETTER
+    for ch in "0123456789":
+        table[ord(ch)] = _DIGIT
+    table[ord(".")] = _DOT
+    table[ord("+")] = _SIGN
+    table[ord("-")] = _SIGN
+    table[ord(" ")] = _SPACE
+    table[ord("\r")] = _CR
+    table[ord("\n")] = _LF
+    return bytes(table)
+
+
+_NOT_LETTER_OR_LF = bytes(b for b in range(256) if not (65 <= b <= 90 or b == 10))
+_LETTERS_TO_SPACE = bytes.maketrans(bytes(range(65, 91)), b" " * 26)
+
+
+@dataclass(frozen=True)
+class LineScan:
+    """What :func:`scan_lines` found in a group of lines.
+
+    Attributes:
+        valid: Which lines are simple direct motion lines, (k,).
+        ends: Axis values of the valid lines, in machine order [as written], (V, n).
+        mword: Motion word of each valid line: -1 none, 0 (G0) or 1 (G1), (V,).
+        fvalue: F word of each valid line, NaN if none, (V,).
+        spans: Character offsets (start, stop) of the axis words in each valid line, (V, 2).
+    """
+
+    valid: np.ndarray
+    ends: np.ndarray
+    mword: np.ndarray
+    fvalue: np.ndarray
+    spans: np.ndarray
+
+
+def scan_lines(
+    lines: Sequence[str], axes: Sequence[str], shape_of: Callable[[str], object]
+) -> LineScan:
+    """Find and parse the simple direct motion lines among ``lines`` (see the module docstring).
+
+    Args:
+        lines: Source lines with their line endings.
+        axes: Machine axis letters in machine order.
+        shape_of: The reader's shape function: word letters → ``Shape`` or ``None``.
+
+    Returns:
+        The :class:`LineScan`.
+    """
+    k = len(lines)
+    n = len(axes)
+    text = "".join(lines)
+    if not text.isascii():
+        text = "".join(line if line.isascii() else "?" * len(line) for line in lines)
+    raw = text.encode("ascii")
+    lens = np.fromiter(map(len, lines), dtype=np.int64, count=k)
+    cum = np.cumsum(lens)
+    starts = cum - lens
+    c = np.frombuffer(raw.translate(_class_table("FGN" + "".join(axes))), dtype=np.uint8)
+    bad_lines = np.zeros(k, dtype=bool)
+    if len(c) < 2:
+        return _empty(k, n)
+    pair_ok = _PAIR_OK[c[:-1] * 8 + c[1:]]
+    bad = np.flatnonzero(~pair_ok)
+    if len(bad):
+        at = bad + (c[bad] == _LF)
+        bad_lines[np.searchsorted(cum, at, side="right")] = True
+    bad_lines |= c[starts] != _LETTER
+    bad_lines |= c[cum - 1] != _LF
+    valid = ~bad_lines
+    if not valid.any():
+        return _empty(k, n)
+    if not (c[cum[:-1] - 1] == _LF).all():
+        # A lone CR ends a line: keep one key per line by blanking such lines.
+        raw = "".join(
+            line if v else "\n" for line, v in zip(lines, valid.tolist(), strict=True)
+        ).encode("ascii")
+    keys = raw.translate(None, _NOT_LETTER_OR_LF).decode("ascii").split("\n")[:k]
+    plans: dict[str, int] = {}
+    table_rows: list[tuple[int, int, int, int]] = []
+    for key in set(keys):
+        shape = shape_of(key)
+        direct = getattr(shape, "direct", None)
+        if direct is None:
+            plans[key] = -1
+        else:
+            plans[key] = len(table_rows)
+            table_rows.append((direct[0], shape.f_index, shape.g_index, len(key)))
+    kid = np.fromiter(map(plans.__getitem__, keys), dtype=np.int64, count=k)
+    valid &= kid >= 0
+    if not valid.any():
+        return _empty(k, n)
+    first, f_index, g_index, ntok = np.array(table_rows, dtype=np.int64)[kid[valid]].T
+    vtext = "".join(compress(lines, valid)).encode("ascii")
+    with warnings.catch_warnings():  # "could not be read to its end": handled below
+        warnings.simplefilter("ignore", DeprecationWarning)
+        values = np.fromstring(vtext.translate(_LETTERS_TO_SPACE), sep=" ")
+    if len(values) != int(ntok.sum()):
+        # Numbers with two points or no digit (fromstring stops or splits there): drop their
+        # lines and scan again.
+        return _rescan(lines, axes, shape_of, c, cum, valid)
+    tstart = np.cumsum(ntok) - ntok
+    ends = values[(tstart + first)[:, None] + np.arange(n)]
+    has_g = g_index >= 0
+    gv = np.where(has_g, values[tstart + np.maximum(g_index, 0)], -1.0)
+    has_f = f_index >= 0
+    fv = np.where(has_f, values[tstart + np.maximum(f_index, 0)], np.nan)
+    ok = (~has_g | (gv == 0.0) | (gv == 1.0)) & (~has_f | (fv >= 0.0))
+    if not np.all(np.isfinite(values)):
+        ok &= np.logical_and.reduceat(np.isfinite(values), tstart)
+    # Axis span: from the letter of the first axis word to the end of the last one.
+    vc = np.frombuffer(vtext.translate(_class_table("FGN" + "".join(axes))), dtype=np.uint8)
+    letter_at = np.flatnonzero(vc == _LETTER)
+    vlens = lens[valid]
+    vstart = np.cumsum(vlens) - vlens
+    span_start = letter_at[tstart + first] - vstart
+    last = tstart + first + n - 1
+    following = np.minimum(last + 1, len(letter_at) - 1)
+    line_stop = vstart + vlens - 1 - (vc[vstart + vlens - 2] == _CR)
+    stop = np.where(last + 1 < tstart + ntok, letter_at[following] - 1, line_stop) - vstart
+    spans = np.stack((span_start, stop), axis=1)
+    if not ok.all():
+        where = np.flatnonzero(valid)
+        valid[where[~ok]] = False
+        ends, gv, fv, spans = ends[ok], gv[ok], fv[ok], spans[ok]
+    return LineScan(valid=valid, ends=ends, mword=gv.astype(np.int8), fvalue=fv, spans=spans)
+
+
+def _rescan(
+    lines: Sequence[str],
+    axes: Sequence[str],
+    shape_of: Callable[[str], object],
+    c: np.ndarray,
+    cum: np.ndarray,
+    valid: np.ndarray,
+) -> LineScan:
+    """Scan again without the lines whose numbers have two points or no digit."""
+    dots = np.flatnonzero(c == _DOT)
+    prev = c[dots - 1]
+    after = c[np.minimum(dots + 1, len(c) - 1)]
+    lone = ((prev == _LETTER) | (prev == _SIGN)) & (
+        (after == _SPACE) | (after == _CR) | (after == _LF)
+    )
+    token = np.searchsorted(np.flatnonzero(c == _LETTER), dots, side="right")
+    twice = np.r_[False, token[1:] == token[:-1]]
+    bad = np.zeros(len(lines), dtype=bool)
+    bad[np.searchsorted(cum, dots[lone | twice], side="right")] = True
+    if not (bad & valid).any():  # pragma: no cover - the grammar leaves no other cause
+        raise RuntimeError("line scan: word count mismatch")
+    keep = valid & ~bad
+    sub = scan_lines(list(compress(lines, keep)), axes, shape_of)
+    out = np.zeros(len(lines), dtype=bool)
+    out[np.flatnonzero(keep)[sub.valid]] = True
+    return LineScan(out, sub.ends, sub.mword, sub.fvalue, sub.spans)
+
+
+def _empty(k: int, n: int) -> LineScan:
+    return LineScan(
+        valid=np.zeros(k, dtype=bool),
+        ends=np.empty((0, n)),
+        mword=np.empty(0, dtype=np.int8),
+        fvalue=np.empty(0),
+        spans=np.empty((0, 2), dtype=np.int64),
+    )
+
+
+@dataclass(eq=False)
+class LineRun:
+    """Consecutive simple direct motion lines read under G90 / G21 (see the module docstring).
+
+    Attributes:
+        first_line: 1-based source line number of the first line.
+        raws: Exact source lines, with their line endings, (k,).
+        start: Absolute axis values before the run [mm, deg].
+        ends: Absolute targets [mm, deg], (k, n), machine axis order.
+        motion: Modal motion of each line (0 rapid, 1 linear), (k,).
+        mword: Motion word the line states: -1 none, 0 or 1, (k,).
+        feed: F in effect per line [mm/min, or as the feed mode says]; NaN if never set, (k,).
+        spans: Character offsets (start, stop) of the axis words in each line, (k, 2).
+        state: The modal settings in effect (one snapshot for the whole run).
+        shape_of: The reader's shape function (for :meth:`block`).
+    """
+
+    first_line: int
+    raws: list[str]
+    start: tuple[float, ...]
+    ends: np.ndarray
+    motion: np.ndarray
+    mword: np.ndarray
+    feed: np.ndarray
+    spans: np.ndarray
+    state: ModalState
+    shape_of: Callable[[str], object]
+
+    kind = BlockKind.MOTION
+
+    def __len__(self) -> int:
+        return len(self.raws)
+
+    @property
+    def lines(self) -> np.ndarray:
+        """1-based source line numbers, (k,)."""
+        return np.arange(self.first_line, self.first_line + len(self.raws))
+
+    @property
+    def starts(self) -> np.ndarray:
+        """Absolute axis values before each line [mm, deg], (k, n)."""
+        return np.vstack((np.asarray(self.start, dtype=float)[None], self.ends[:-1]))
+
+    def block(self, i: int) -> Block:
+        """Line ``i`` of the run as the :class:`~machtool.gcode.Block` the per-line path reads."""
+        raw = self.raws[i]
+        toks = raw.split()
+        end = tuple(self.ends[i].tolist())
+        start = self.start if i == 0 else tuple(self.ends[i - 1].tolist())
+        feed = float(self.feed[i])
+        mword = int(self.mword[i])
+        return Block(
+            self.first_line + i, raw, BlockKind.MOTION, None, _MOTIONS[int(self.motion[i])],
+            start, (end,), None if feed != feed else feed, self.state, toks, None,
+            None if mword < 0 else mword, self.shape_of("".join(t[0] for t in toks)),
+        )  # fmt: skip
+
+    def blocks(self) -> list[Block]:
+        """Every line as a :class:`~machtool.gcode.Block`."""
+        return [self.block(i) for i in range(len(self.raws))]
