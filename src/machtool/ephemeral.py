@@ -34,6 +34,7 @@ import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from enum import Enum
+from itertools import chain
 from pathlib import Path
 from typing import IO
 
@@ -53,6 +54,7 @@ from machtool.gcode import (
     WriterOptions,
 )
 from machtool.gcode.runs import LineRun
+from machtool.gcode.writer import FixedDigits, fixed_digits
 from machtool.machine import Machine, MachineDescription, load_machine_description
 from machtool.units import DEG_PER_RAD, MM_PER_M, UM_PER_M, URAD_PER_RAD
 from machtool.volumetric import TWIST_NAMES
@@ -229,6 +231,9 @@ class PointCompensator:
         self.max_correction = np.where(self.rotary, options.max_correction_angle / DEG_PER_RAD,
                                        options.max_correction_length / MM_PER_M)
         self._reach: dict[Machine, float] = {}  # see length_bounds [mm]
+        #: Decimals of the written axis values (the writer's, for :func:`fixed_digits`).
+        self.decimals = tuple(options.writer.angle_decimals if r
+                              else options.writer.length_decimals for r in self.rotary)
 
     def axes_of(self, machine: Machine, program: np.ndarray) -> np.ndarray:
         """Machine axis commands [m, rad] of program points [mm, deg]."""
@@ -425,37 +430,56 @@ class _ChunkInput:
 
 
 @dataclass
-class _ChunkOutput:
-    """Compensated points of one chunk, in output order.
+class _ChunkDetail:
+    """Per-point values of one chunk kept for the JSON report, in output order.
 
     Attributes:
-        program: Compensated program values [mm, deg], (M, n).
-        point_block: Motion-block index of each point, (M,).
-        inserted: Whether the point is an inserted one, (M,).
-        feeds: F to write per point, NaN for none, (M,).
         nominal_program: The original (interpolated) program values [mm, deg], (M, n).
         nominal: Original axis commands [m, rad], (M, n).
         compensated: Compensated axis commands [m, rad], (M, n).
         before: Twist before [m, rad], (M, 6).
         after: Twist after [m, rad], (M, 6).
         iterations: Updates per point, (M,).
-        unconverged: Points not converged.
-        split_points: Points inserted by splitting long feed moves (the other inserted points
-            are chord ends of linearised arcs).
     """
 
-    program: np.ndarray
-    point_block: np.ndarray
-    inserted: np.ndarray
-    feeds: np.ndarray
     nominal_program: np.ndarray
     nominal: np.ndarray
     compensated: np.ndarray
     before: np.ndarray
     after: np.ndarray
     iterations: np.ndarray
+
+
+@dataclass
+class _ChunkOutput:
+    """Compensated points of one chunk, in output order, and their statistics.
+
+    Attributes:
+        program: Compensated program values [mm, deg], (M, n).
+        digits: ``program`` formatted for the writer's array path.
+        point_block: Motion-block index of each point, (M,).
+        inserted: Whether the point is an inserted one, (M,).
+        feeds: F to write per point, NaN for none, (M,).
+        maxima: Largest |translation| and |rotation| before, then after [m, rad].
+        iterations_sum: Updates of all points.
+        iterations_max: Most updates at one point.
+        unconverged: Points not converged.
+        split_points: Points inserted by splitting long feed moves (the other inserted points
+            are chord ends of linearised arcs).
+        detail: Per-point values, only when a report is written.
+    """
+
+    program: np.ndarray
+    digits: FixedDigits
+    point_block: np.ndarray
+    inserted: np.ndarray
+    feeds: np.ndarray
+    maxima: tuple[float, float, float, float]
+    iterations_sum: int
+    iterations_max: int
     unconverged: int
-    split_points: int = 0
+    split_points: int
+    detail: _ChunkDetail | None
 
 
 def _chunk_input(motion: Sequence[Block | LineRun], options: EphemeralOptions, n_axes: int
@@ -614,29 +638,38 @@ def _split(compensator: PointCompensator, data: _ChunkInput
     return program, point_block, inserted, feeds, total - len(data.ends)
 
 
-def _compensate_chunk(compensator: PointCompensator, data: _ChunkInput) -> _ChunkOutput:
-    """Split, compensate and check the points of one chunk (runs in a worker process)."""
+def _compensate_chunk(compensator: PointCompensator, data: _ChunkInput, detail: bool
+                      ) -> _ChunkOutput:
+    """Split, compensate, check and format the points of one chunk (in a worker process)."""
     program, point_block, inserted, feeds, split_points = _split(compensator, data)
     n = len(program)
-    out = _ChunkOutput(
-        program=np.empty_like(program), point_block=point_block, inserted=inserted,
-        feeds=feeds, nominal_program=program, nominal=np.empty_like(program),
-        compensated=np.empty_like(program), before=np.empty((n, 6)), after=np.empty((n, 6)),
-        iterations=np.empty(n, dtype=int), unconverged=0, split_points=split_points)
+    out_program = np.empty_like(program)
+    nominal, compensated = np.empty_like(program), np.empty_like(program)
+    before, after = np.empty((n, 6)), np.empty((n, 6))
+    iterations = np.empty(n, dtype=int)
+    unconverged = 0
     tools = data.tools[point_block]
     lines = data.lines[point_block]
     for tool in np.unique(tools):
         mask = np.isnan(tools) if np.isnan(tool) else tools == tool
         machine = compensator.machines.get(None if np.isnan(tool) else float(tool))
         result, compensated_program = compensator.run(machine, program[mask], lines[mask])
-        out.program[mask] = compensated_program
-        out.nominal[mask] = result.nominal
-        out.compensated[mask] = result.compensated
-        out.before[mask] = result.before
-        out.after[mask] = result.after
-        out.iterations[mask] = result.iterations
-        out.unconverged += int(np.count_nonzero(~result.converged))
-    return out
+        out_program[mask] = compensated_program
+        nominal[mask] = result.nominal
+        compensated[mask] = result.compensated
+        before[mask] = result.before
+        after[mask] = result.after
+        iterations[mask] = result.iterations
+        unconverged += int(np.count_nonzero(~result.converged))
+    maxima = tuple(float(np.sqrt(np.max(np.einsum("ij,ij->i", t[:, k], t[:, k]))))
+                   for t in (before, after) for k in (slice(0, 3), slice(3, 6)))
+    return _ChunkOutput(
+        program=out_program, digits=fixed_digits(out_program, compensator.decimals),
+        point_block=point_block, inserted=inserted, feeds=feeds, maxima=maxima,
+        iterations_sum=int(iterations.sum()), iterations_max=int(iterations.max()),
+        unconverged=unconverged, split_points=split_points,
+        detail=_ChunkDetail(program, nominal, compensated, before, after, iterations)
+        if detail else None)
 
 
 def _write_chunk(chunk: Sequence[Block | LineRun], result: _ChunkOutput | None,
@@ -661,7 +694,8 @@ def _write_chunk(chunk: Sequence[Block | LineRun], result: _ChunkOutput | None,
             k = len(block)
             summary.blocks += k
             writer.motion_run(block, result.program, bounds=bounds_array[index:index + k + 1],
-                              feeds=result.feeds, inserted=result.inserted)
+                              feeds=result.feeds, inserted=result.inserted,
+                              digits=result.digits)
             index += k
             continue
         summary.blocks += 1
@@ -695,49 +729,46 @@ def _write_chunk(chunk: Sequence[Block | LineRun], result: _ChunkOutput | None,
     summary.inserted += result.split_points
     summary.arc_points += int(np.count_nonzero(result.inserted)) - result.split_points
     summary.unconverged += result.unconverged
-    norms = (np.linalg.norm(result.before[:, :3], axis=1), np.linalg.norm(result.before[:, 3:],
-             axis=1), np.linalg.norm(result.after[:, :3], axis=1),
-             np.linalg.norm(result.after[:, 3:], axis=1))
-    summary.max_before_length = max(summary.max_before_length, float(norms[0].max()))
-    summary.max_before_angle = max(summary.max_before_angle, float(norms[1].max()))
-    summary.max_after_length = max(summary.max_after_length, float(norms[2].max()))
-    summary.max_after_angle = max(summary.max_after_angle, float(norms[3].max()))
-    summary.max_iterations = max(summary.max_iterations, int(result.iterations.max()))
-    summary.mean_iterations += float(result.iterations.sum())
+    summary.max_before_length = max(summary.max_before_length, result.maxima[0])
+    summary.max_before_angle = max(summary.max_before_angle, result.maxima[1])
+    summary.max_after_length = max(summary.max_after_length, result.maxima[2])
+    summary.max_after_angle = max(summary.max_after_angle, result.maxima[3])
+    summary.max_iterations = max(summary.max_iterations, result.iterations_max)
+    summary.mean_iterations += result.iterations_sum
     if report is not None:
         rotary = compensator.rotary
         motion_lines = np.concatenate(
             [b.lines if isinstance(b, LineRun) else np.array([b.line])
              for b in chunk if b.kind is BlockKind.MOTION and
              (isinstance(b, LineRun) or b.line not in unknown)])
+        detail = result.detail
         report.lines.append(motion_lines[result.point_block])
         report.inserted.append(result.inserted)
-        report.nominal.append(_si_to_program(result.nominal, rotary))
-        report.compensated.append(_si_to_program(result.compensated, rotary))
-        report.program_nominal.append(result.nominal_program)
+        report.nominal.append(_si_to_program(detail.nominal, rotary))
+        report.compensated.append(_si_to_program(detail.compensated, rotary))
+        report.program_nominal.append(detail.nominal_program)
         report.program_compensated.append(result.program)
-        report.before.append(result.before)
-        report.after.append(result.after)
-        report.iterations.append(result.iterations)
+        report.before.append(detail.before)
+        report.after.append(detail.after)
+        report.iterations.append(detail.iterations)
 
 
-class _ByteCounter:
-    """Iterates over a text file's lines, counting characters for a progress bar."""
+def _counted_lines(stream: IO[str], progress: Callable[[int], object] | None
+                   ) -> Iterator[str]:
+    """The lines of a text file, read in lists of about 1 MB, reporting characters read.
 
-    def __init__(self, stream: IO[str], progress: Callable[[int], object] | None) -> None:
-        self.stream = stream
-        self.progress = progress
+    ``chain.from_iterable`` over ``readlines`` lists keeps the per-line cost in C (a generator
+    yielding each line costs a quarter of a microsecond per line).
+    """
+    readlines = stream.readlines
 
-    def __iter__(self) -> Iterator[str]:
-        pending = 0
-        for line in self.stream:
-            pending += len(line)
-            if self.progress is not None and pending > 65536:
-                self.progress(pending)
-                pending = 0
-            yield line
-        if self.progress is not None and pending:
-            self.progress(pending)
+    def next_lines() -> list[str]:
+        lines = readlines(1 << 20)
+        if progress is not None and lines:
+            progress(sum(map(len, lines)))
+        return lines
+
+    return chain.from_iterable(iter(next_lines, []))
 
 
 def _progress_bar(source: Path, enabled: bool):
@@ -762,10 +793,10 @@ def _start_worker(name: str, link_errors: dict, error_motions: dict, source: str
     _WORKER = PointCompensator(MachineSet(name, errors), options)
 
 
-def _run_worker(data: _ChunkInput) -> _ChunkOutput:
+def _run_worker(data: _ChunkInput, detail: bool) -> _ChunkOutput:
     if _WORKER is None:  # pragma: no cover - the initializer always runs first
         raise RuntimeError("worker not initialised")
-    return _compensate_chunk(_WORKER, data)
+    return _compensate_chunk(_WORKER, data, detail)
 
 
 def _jobs(options: EphemeralOptions, source: Path) -> int:
@@ -841,7 +872,7 @@ def _compensate_program(machines: MachineSet, source: str | os.PathLike[str],
         raise GcodeError(str(source), 0, "", f"cannot read: {error.strerror}") from error
     try:
         with stream, atomic_text_file(output, newline="") as handle:
-            reader = ProgramReader(_ByteCounter(stream, bar.update if bar else None),
+            reader = ProgramReader(_counted_lines(stream, bar.update if bar else None),
                                    axes=compensator.axis_names, file=str(source),
                                    options=reader_options)
             writer = ProgramWriter(handle, axes=compensator.axis_names,
@@ -849,20 +880,20 @@ def _compensate_program(machines: MachineSet, source: str | os.PathLike[str],
                                    options=options.writer)
             n_axes = len(compensator.axis_names)
             jobs = _jobs(options, source)
-            chunks = reader.batches(options.chunk_blocks)
             assumed = ([a for a, r in zip(compensator.axis_names, compensator.rotary,
                                           strict=True) if r]
                        if options.rotary_start_known else [])
             known = _KnownAxes(compensator.axis_names, assumed)
             if jobs == 0:
-                for items in chunks:
+                for items in reader.batches(options.chunk_blocks):
                     chunk, motion, unknown = _split_known(items, known)
                     result = (_compensate_chunk(compensator,
-                                                _chunk_input(motion, options, n_axes))
+                                                _chunk_input(motion, options, n_axes),
+                                                rep is not None)
                               if motion else None)
                     _write_chunk(chunk, result, writer, summary, rep, compensator, unknown)
             else:
-                _pipelined(chunks, known, jobs, machines, options, compensator, writer, summary,
+                _pipelined(reader, known, jobs, machines, options, compensator, writer, summary,
                            rep)
             if summary.points:
                 summary.mean_iterations /= summary.points
@@ -901,11 +932,11 @@ def _split_known(chunk: list[Block | LineRun], known: _KnownAxes
     return items, motion, frozenset(unknown)
 
 
-def _pipelined(chunks: Iterator[list[Block | LineRun]], known: _KnownAxes, jobs: int,
-               machines: MachineSet,
+def _pipelined(reader: ProgramReader, known: _KnownAxes, jobs: int, machines: MachineSet,
                options: EphemeralOptions, compensator: PointCompensator, writer: ProgramWriter,
                summary: EphemeralSummary, report: _Report | None) -> None:
-    """Compensate chunks in worker processes while this process reads and writes, in order."""
+    """Scan and compensate chunks in worker processes while this process interprets and
+    writes them, in order."""
     from collections import deque
     from concurrent.futures import ProcessPoolExecutor
 
@@ -916,9 +947,10 @@ def _pipelined(chunks: Iterator[list[Block | LineRun]], known: _KnownAxes, jobs:
             initargs=(str(machines.name), dict(errors.link_errors), dict(errors.error_motions),
                       errors.source, options)) as pool:
         pending: deque = deque()
-        for items in chunks:
+        for items in reader.batches(options.chunk_blocks, executor=pool):
             chunk, motion, unknown = _split_known(items, known)
-            future = (pool.submit(_run_worker, _chunk_input(motion, options, n_axes))
+            future = (pool.submit(_run_worker, _chunk_input(motion, options, n_axes),
+                                  report is not None)
                       if motion else None)
             pending.append((chunk, future, unknown))
             while len(pending) > jobs + 1 or (pending and pending[0][1] is not None

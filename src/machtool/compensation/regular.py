@@ -15,7 +15,7 @@ a five-axis machine: what remains is the one rotation the two rotary axes cannot
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 
@@ -53,6 +53,10 @@ class CompensationResult:
 
     def __len__(self) -> int:
         return self.nominal.shape[0]
+
+
+#: Points per Gauss–Newton pass (see :func:`compensate`).
+_BLOCK = 4096
 
 
 def _cholesky(A: np.ndarray) -> np.ndarray:
@@ -114,7 +118,14 @@ def compensate(
     Iteration ``k`` evaluates the twist and the Jacobian at the current commands and proposes
     the update ``−J⁺ τv``; a point whose proposed update is below the tolerance has converged and
     keeps its current commands, so ``after`` is the exact twist there. With errors of ~100 µm
-    this takes three evaluations (two updates). ``jacobian_updates`` can freeze the Jacobian
+    this takes three evaluations (two updates: ~1e-4, then ~5e-9, then a proposal of ~1e-14).
+    When every last update ``Δq`` and twist ``τ`` of an iteration satisfy ``|Δq| |τ|`` below
+    the smaller tolerance, the next evaluation is the twist alone, and the proposal is made with
+    the last Jacobian: the Jacobian moved by ~``|Δq|``, so the proposal differs from the
+    Gauss–Newton one by less than the tolerance. Points whose proposal is then below the
+    tolerance have converged (with the default tolerances and ~100 µm errors: every point, at
+    the same commands as plain Gauss–Newton, for 40 % less work in that evaluation); the others
+    get a fresh Jacobian and a Gauss–Newton update. ``jacobian_updates`` can freeze the Jacobian
     after that many iterations (a chord method, cheaper per iteration): since five axes cannot
     cancel all six twist components, the chord limit leaves the residual orthogonal to the old
     Jacobian's range, ~1e-11 rad away from the Gauss–Newton limit at 100 µrad errors.
@@ -137,11 +148,22 @@ def compensate(
     """
     Q0 = np.atleast_2d(np.asarray(targets, dtype=float))
     n = Q0.shape[0]
-    if jacobian_updates is None:
-        jacobian_updates = max_iterations + 1
     if dcl is None:
         dcl = machine.desired_cutter_locations(Q0)
+    if n > _BLOCK:
+        # Blocks of a few thousand points keep the iteration's stacks in cache (~15 % faster
+        # than one pass over a 20,000-point chunk).
+        parts = [compensate(machine, Q0[a:a + _BLOCK], tolerance_length=tolerance_length,
+                            tolerance_angle=tolerance_angle, max_iterations=max_iterations,
+                            jacobian_updates=jacobian_updates,
+                            dcl=dcl.chunk(a, min(a + _BLOCK, n)))
+                 for a in range(0, n, _BLOCK)]
+        return CompensationResult(*(np.concatenate([getattr(r, f.name) for r in parts])
+                                    for f in fields(CompensationResult)))
+    if jacobian_updates is None:
+        jacobian_updates = max_iterations + 1
     tolerance = np.where(machine.rotary, tolerance_angle, tolerance_length)
+    check_below = min(tolerance_length, tolerance_angle)
     Q = Q0.copy()
     iterations = np.zeros(n, dtype=int)
     converged = np.zeros(n, dtype=bool)
@@ -154,22 +176,37 @@ def compensate(
     for iteration in range(max_iterations + 1):
         if active.size == 0:
             break
-        sub = dcl if active.size == n else dcl.chunk_indices(active)
-        if iteration < jacobian_updates:
-            twist, J = machine.twists_and_jacobians_cm(Q[active], dcl=sub)
-            jacobian[:, :, active] = J
-            factor[:, :, active] = _cholesky(_normal_matrix(J))
+        everyone = active.size == n
+        sub = dcl if everyone else dcl.chunk_indices(active)
+        frozen = iteration >= jacobian_updates
+        # Convergence check with the last Jacobian (see the docstring): only when the
+        # proposal can change by less than the tolerance, ~|Δq| |τ|.
+        check = not frozen and iteration > 0 and bool(np.all(
+            last[active] * np.max(np.abs(after[active]), axis=1) < check_below))
+        if not frozen and not check:
+            twist, J = machine.twists_and_jacobians_cm(Q if everyone else Q[active], dcl=sub)
+            L = _cholesky(_normal_matrix(J))
+            Jact = J
+            if everyone:  # no scatter into the stacks (a strided copy of 55 values a point)
+                jacobian, factor = J, L
+            else:
+                jacobian[:, :, active] = J
+                factor[:, :, active] = L
         else:
-            twist = machine.twists(Q[active], dcl=sub)
+            twist = machine.twists(Q if everyone else Q[active], dcl=sub)
+            L = factor if everyone else factor[:, :, active]
+            Jact = jacobian if everyone else jacobian[:, :, active]
         if iteration == 0:
             before[active] = twist
         after[active] = twist
-        L = factor if active.size == n else factor[:, :, active]
-        Jact = jacobian if active.size == n else jacobian[:, :, active]
         step = -_cholesky_solve(L, _transpose_times(Jact, twist)).T
         done = np.all(np.abs(step) < tolerance, axis=1)
         converged[active[done]] = True
         moving = active[~done]
+        if check:  # not converged after all: evaluate the Jacobian again, no update
+            last[moving] = np.inf
+            active = moving
+            continue
         last[moving] = np.max(np.abs(step[~done]), axis=1)
         if iteration == max_iterations:
             break

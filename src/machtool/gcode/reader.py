@@ -50,7 +50,9 @@ from __future__ import annotations
 import io
 import math
 import re
+from collections import deque
 from collections.abc import Iterable, Iterator, Mapping, Sequence
+from concurrent.futures import Executor, Future
 from dataclasses import dataclass, replace
 from itertools import chain, islice
 from operator import itemgetter
@@ -68,7 +70,7 @@ from machtool.gcode.block import Block, BlockKind
 from machtool.gcode.dialects import Dialect, guess_dialect
 from machtool.gcode.lexer import lex_line
 from machtool.gcode.modal import FeedMode, ModalState, Motion, Plane
-from machtool.gcode.runs import MIN_RUN, LineRun, LineScan, scan_lines
+from machtool.gcode.runs import MIN_RUN, LineRun, LineScan, direct_plan, scan_lines
 
 __all__ = ["ROTARY_LETTERS", "ProgramReader", "ReaderOptions"]
 
@@ -386,7 +388,9 @@ class ProgramReader:
         """
         return self._blocks(self._start())
 
-    def batches(self, size: int = 20_000) -> Iterator[list[Block | LineRun]]:
+    def batches(
+        self, size: int = 20_000, *, executor: Executor | None = None
+    ) -> Iterator[list[Block | LineRun]]:
         """Yield the program in groups of at most ``size`` source lines, in order, streaming.
 
         Each group is a list of :class:`~machtool.gcode.Block` objects and
@@ -396,6 +400,9 @@ class ProgramReader:
 
         Args:
             size: Source lines per group.
+            executor: Where to scan groups for runs (:func:`~machtool.gcode.runs.scan_lines`,
+                a pure function of the text), e.g. a process pool: the next groups are read
+                and submitted ahead while this one is interpreted. Default: in this thread.
 
         Raises:
             GcodeError: As :meth:`blocks`.
@@ -404,7 +411,7 @@ class ProgramReader:
         if isinstance(size, bool) or not isinstance(size, int) or size < 1:
             raise _options_error(f"size={size!r}", "must be a positive integer")
         lines = iter(self._start())
-        return self._batches(lines, size)
+        return self._batches(lines, size, executor)
 
     def _start(self) -> Iterable[str]:
         if self._started:
@@ -418,15 +425,30 @@ class ProgramReader:
             lines = chain(head, it)
         return lines
 
-    def _batches(self, lines: Iterator[str], size: int) -> Iterator[list[Block | LineRun]]:
-        n = 0
+    def _batches(
+        self, lines: Iterator[str], size: int, executor: Executor | None
+    ) -> Iterator[list[Block | LineRun]]:
         runs = self.options.line_runs
+        pending: deque[tuple[list[str], Future | None]] = deque()
+        ahead = 3 if executor is not None and runs else 1
+        n = 0
         while True:
-            group = list(islice(lines, size))
-            if not group:
+            while len(pending) < ahead:
+                group = list(islice(lines, size))
+                if not group:
+                    break
+                future = executor.submit(scan_lines, group, self.axes) if ahead > 1 else None
+                pending.append((group, future))
+            if not pending:
                 return
+            group, future = pending.popleft()
             items: list[Block | LineRun] = []
-            scan = scan_lines(group, self.axes, self._shape) if runs else None
+            if not runs:
+                scan = None
+            elif future is not None:
+                scan = future.result()
+            else:
+                scan = scan_lines(group, self.axes)
             if scan is None or not scan.valid.any():
                 items.extend(self._blocks(group, n))
             else:
@@ -489,7 +511,7 @@ class ProgramReader:
             len(letters) == len(key)
             and letters <= self._fast_letters
             and "N" not in key[1:]
-            and len(self._shapes) < 10_000
+            and (len(self._shapes) < 10_000 or direct_plan(key, self.axes) is not None)
         ):
             pairs = tuple((k, self._ax_index[c]) for k, c in enumerate(key) if c in self._ax_index)
             nax = len(self.axes)

@@ -35,7 +35,7 @@ import numpy as np
 from machtool.gcode.block import Block, BlockKind
 from machtool.gcode.modal import ModalState, Motion
 
-__all__ = ["LineRun", "LineScan", "scan_lines"]
+__all__ = ["LineRun", "LineScan", "direct_plan", "scan_lines"]
 
 #: Runs shorter than this are read line by line (a run's fixed cost is tens of microseconds).
 MIN_RUN = 32
@@ -97,19 +97,39 @@ class LineScan:
     spans: np.ndarray
 
 
-def scan_lines(
-    lines: Sequence[str], axes: Sequence[str], shape_of: Callable[[str], object]
-) -> LineScan:
+@functools.lru_cache(maxsize=4096)
+def direct_plan(key: str, axes: tuple[str, ...]) -> tuple[int, int, int] | None:
+    """Word indices (first axis, F, G; -1 if absent) of a direct shape, else None.
+
+    Direct (as ``reader.Shape.direct``): distinct letters among the axes, F, G and N, N only
+    first, and every axis once, contiguous and in machine order.
+
+    Args:
+        key: The word letters of a line, e.g. ``"NGXYZBCF"``.
+        axes: Machine axis letters in machine order.
+    """
+    letters = set(key)
+    if len(letters) != len(key) or not letters <= set("FGN").union(axes) or "N" in key[1:]:
+        return None
+    first = key.find(axes[0])
+    if first < 0 or key[first : first + len(axes)] != "".join(axes):
+        return None
+    return first, key.find("F"), key.find("G")
+
+
+def scan_lines(lines: Sequence[str], axes: Sequence[str]) -> LineScan:
     """Find and parse the simple direct motion lines among ``lines`` (see the module docstring).
+
+    A pure function of the text (no modal state), so that it can run in a worker process.
 
     Args:
         lines: Source lines with their line endings.
         axes: Machine axis letters in machine order.
-        shape_of: The reader's shape function: word letters → ``Shape`` or ``None``.
 
     Returns:
         The :class:`LineScan`.
     """
+    axes = tuple(axes)
     k = len(lines)
     n = len(axes)
     text = "".join(lines)
@@ -142,13 +162,12 @@ def scan_lines(
     plans: dict[str, int] = {}
     table_rows: list[tuple[int, int, int, int]] = []
     for key in set(keys):
-        shape = shape_of(key)
-        direct = getattr(shape, "direct", None)
-        if direct is None:
+        plan = direct_plan(key, axes)
+        if plan is None:
             plans[key] = -1
         else:
             plans[key] = len(table_rows)
-            table_rows.append((direct[0], shape.f_index, shape.g_index, len(key)))
+            table_rows.append((*plan, len(key)))
     kid = np.fromiter(map(plans.__getitem__, keys), dtype=np.int64, count=k)
     valid &= kid >= 0
     if not valid.any():
@@ -161,7 +180,7 @@ def scan_lines(
     if len(values) != int(ntok.sum()):
         # Numbers with two points or no digit (fromstring stops or splits there): drop their
         # lines and scan again.
-        return _rescan(lines, axes, shape_of, c, cum, valid)
+        return _rescan(lines, axes, c, cum, valid)
     tstart = np.cumsum(ntok) - ntok
     ends = values[(tstart + first)[:, None] + np.arange(n)]
     has_g = g_index >= 0
@@ -191,8 +210,7 @@ def scan_lines(
 
 def _rescan(
     lines: Sequence[str],
-    axes: Sequence[str],
-    shape_of: Callable[[str], object],
+    axes: tuple[str, ...],
     c: np.ndarray,
     cum: np.ndarray,
     valid: np.ndarray,
@@ -211,7 +229,7 @@ def _rescan(
     if not (bad & valid).any():  # pragma: no cover - the grammar leaves no other cause
         raise RuntimeError("line scan: word count mismatch")
     keep = valid & ~bad
-    sub = scan_lines(list(compress(lines, keep)), axes, shape_of)
+    sub = scan_lines(list(compress(lines, keep)), axes)
     out = np.zeros(len(lines), dtype=bool)
     out[np.flatnonzero(keep)[sub.valid]] = True
     return LineScan(out, sub.ends, sub.mword, sub.fvalue, sub.spans)

@@ -55,7 +55,7 @@ from machtool.gcode.modal import FeedMode
 from machtool.gcode.reader import AXIS_LETTERS, ROTARY_LETTERS
 from machtool.gcode.runs import LineRun
 
-__all__ = ["ProgramWriter", "WriterOptions", "format_number"]
+__all__ = ["FixedDigits", "ProgramWriter", "WriterOptions", "fixed_digits", "format_number"]
 
 _MM_PER_INCH = 25.4
 #: Values closer than this to the source's [mm, deg] count as unchanged (unit round trips move
@@ -250,10 +250,7 @@ class ProgramWriter:
         self._hot_state_ok = False
         self._pos_rounded = True
         self._nax = len(axes_t)
-        # Array path of LineRuns: every axis in machine order, the mm decimals.
-        self._run_fmt = " ".join(
-            f"{a}{spec}" for a, spec in zip(axes_t, self._spec_mm, strict=True)
-        )
+        # Array path of LineRuns: a line writes only if every value moved this far.
         self._near_run = min(self._near_mm)
         self.lines_written = 0
 
@@ -384,15 +381,16 @@ class ProgramWriter:
         bounds: np.ndarray | None = None,
         feeds: np.ndarray | None = None,
         inserted: np.ndarray | None = None,
+        digits: FixedDigits | None = None,
     ) -> None:
         """Write a :class:`~machtool.gcode.runs.LineRun` through new points, as arrays.
 
         The output is what :meth:`motion` writes for each line's Block
         (:meth:`~machtool.gcode.runs.LineRun.block`): lines with one point whose values all
         equal the source's, or all differ from it by at least one unit of the last decimal, are
-        formatted as a whole (one ``%`` operation per run); every other line (inserted points,
-        values near the source's or near ``-0``, a writer state the hot path does not cover) is
-        handed to :meth:`motion`.
+        formatted with numpy (fixed-point digits, :func:`_fixed_fields`); every other line
+        (inserted points, values near the source's, near ``-0`` or within rounding error of a
+        decimal tie, a writer state the hot path does not cover) is handed to :meth:`motion`.
 
         Args:
             run: The run read from the source.
@@ -402,6 +400,8 @@ class ProgramWriter:
             feeds: F per point as in :meth:`motion`, NaN for none, (M,); default none.
             inserted: Marker per point as in :meth:`motion`, (M,); default all but each line's
                 last.
+            digits: ``fixed_digits(points, decimals)`` if the caller has it (computed in a
+                worker process); used when its decimals are the writer's.
 
         Raises:
             GcodeError: As :meth:`motion`.
@@ -423,15 +423,22 @@ class ProgramWriter:
         if feeds is not None:
             single &= np.isnan(feeds[bounds[1:] - 1] if bounds is not None else feeds)
         ends = run.ends
-        delta = np.abs(last - ends)
         same = np.all(last == ends, axis=1)
         # Lines the array path writes: one point, all values equal or all at least one unit
         # of the last decimal away, finite, none formatted as "-0.0..." (the hot path's test).
-        ok = single & (same | (np.min(delta, axis=1) >= self._near_run))
+        ok = single & (same | (np.min(np.abs(last - ends), axis=1) >= self._near_run))
         ok &= np.all(np.isfinite(last), axis=1)
-        ok &= ~np.any((last < 0.0) & (last > -0.1 - 1e-6), axis=1)
-        if self._strip or run.state.inch or run.state.incremental or len(ends[0]) != self._nax:
+        ok &= ~np.any(np.signbit(last) & (last > -0.1 - 1e-6), axis=1)
+        if self._strip or run.state.inch or run.state.incremental or ends.shape[1] != self._nax:
             ok[:] = False
+        fields: tuple[np.ndarray, ...] = ()
+        if ok.any():
+            if digits is None or digits.decimals != self._dec_mm:
+                line_digits = fixed_digits(np.where(ok[:, None], last, 0.0), self._dec_mm)
+            else:
+                line_digits = digits.take(None if bounds is None else bounds[1:] - 1)
+            ok &= ~line_digits.unsafe | same
+            fields = line_digits.fields
         fallback = np.flatnonzero(~ok).tolist()
         i = 0
         for stop in [*fallback, k]:
@@ -441,29 +448,33 @@ class ProgramWriter:
                 self._run_line(run, i, points, bounds, feeds, inserted)
                 i += 1
             if i < stop:
-                self._write_run_lines(run, i, stop, last, same)
+                self._write_run_lines(run, i, stop, last, same, fields)
                 i = stop
             if stop < k:
                 self._run_line(run, stop, points, bounds, feeds, inserted)
                 i = stop + 1
 
     def _write_run_lines(
-        self, run: LineRun, a: int, b: int, last: np.ndarray, same: np.ndarray
+        self,
+        run: LineRun,
+        a: int,
+        b: int,
+        last: np.ndarray,
+        same: np.ndarray,
+        fields: tuple[np.ndarray, ...],
     ) -> None:
-        """Lines a:b of a run through the array path (one % format for all of them)."""
-        fmt = self._run_fmt
+        """Lines a:b of a run through the array path."""
         raws = run.raws[a:b]
-        same_list = same[a:b].tolist()
-        spans = run.spans[a:b].tolist()
-        templates = [
-            raw if eq else raw[:lo] + fmt + raw[hi:]
-            for raw, eq, (lo, hi) in zip(raws, same_list, spans, strict=True)
-        ]
-        values = last[a:b][~same[a:b]]
-        self._write("".join(templates) % tuple(values.ravel().tolist()))
+        if same[a:b].all():
+            self._write("".join(raws))
+        else:
+            text = _render_run(
+                raws, run.spans[a:b], [f[a:b] for f in fields], self.axes, same[a:b]
+            )
+            self._write(text)
         self.lines_written += b - a
         j = b - 1
-        if same_list[-1]:
+        if same[j]:
             self._pos = tuple(run.ends[j].tolist())
             self._pos_rounded = True
         else:
@@ -1035,3 +1046,133 @@ class ProgramWriter:
             else:
                 self._insert(words, seps, at - 1, f"G{lin}", before=False)
         out.append(self._join(words, seps) + ending)
+
+
+@dataclass(frozen=True)
+class FixedDigits:
+    """Axis values formatted as ``"%.{d}f"``, one NUL-padded byte matrix per axis.
+
+    Made by :func:`fixed_digits`; :meth:`ProgramWriter.motion_run` lays these out into lines.
+
+    Attributes:
+        decimals: Digits after the point, per axis.
+        fields: Right-aligned texts, (m, W_j) uint8 per axis, NUL padding.
+        unsafe: Rows that must be formatted with ``%`` instead (a value within rounding error of
+            a decimal tie, too large, or not finite), (m,).
+    """
+
+    decimals: tuple[int, ...]
+    fields: tuple[np.ndarray, ...]
+    unsafe: np.ndarray
+
+    def take(self, rows: np.ndarray | None) -> FixedDigits:
+        """The digits of some rows (None: all)."""
+        if rows is None:
+            return self
+        return FixedDigits(self.decimals, tuple(f[rows] for f in self.fields), self.unsafe[rows])
+
+
+def fixed_digits(values: np.ndarray, decimals: Sequence[int]) -> FixedDigits:
+    """Format a stack of axis values with fixed decimals, as numpy byte matrices.
+
+    Args:
+        values: Values [mm or deg, as written], (m, n).
+        decimals: Digits after the point per axis, (n,).
+
+    Returns:
+        The :class:`FixedDigits`.
+    """
+    values = np.asarray(values, dtype=float)
+    fields = []
+    unsafe = np.zeros(len(values), dtype=bool)
+    for j, d in enumerate(decimals):
+        field, bad = _fixed_fields(values[:, j], int(d))
+        fields.append(field)
+        unsafe |= bad
+    return FixedDigits(tuple(int(d) for d in decimals), tuple(fields), unsafe)
+
+
+def _fixed_fields(values: np.ndarray, decimals: int) -> tuple[np.ndarray, np.ndarray]:
+    """``"%.{decimals}f" % v`` of each value as right-aligned rows of bytes padded with NUL.
+
+    The digits come from ``rint(|v| · 10^decimals)``, which is the correctly rounded decimal
+    (what ``%`` prints) unless the scaled value lies within its rounding error of a half
+    unit; such values, and values too large for exact integers or not finite, are flagged.
+
+    Args:
+        values: Values [as written], (m,).
+        decimals: Digits after the point.
+
+    Returns:
+        ``(fields (m, W) uint8, unsafe (m,) bool)``; unsafe rows must be formatted with ``%``.
+    """
+    scaled = np.abs(values) * 10.0**decimals
+    unsafe = ~(scaled < 2.0**52)
+    scaled[unsafe] = 0.0
+    unsafe |= np.abs(scaled - np.floor(scaled) - 0.5) <= scaled * 2.0**-52 + 1e-300
+    integer, fraction = np.divmod(np.rint(scaled).astype(np.int64), 10**decimals)
+    top = int(integer.max()) if len(integer) else 0
+    digits = len(str(top))
+    count = np.ones(len(values), dtype=np.int64)
+    for p in range(1, digits):
+        count += integer >= 10**p
+    negative = np.signbit(values)
+    width_int = digits + bool(negative.any())
+    out = np.zeros((len(values), width_int + (decimals + 1 if decimals else 0)), dtype=np.uint8)
+    x = integer
+    for p in range(digits):
+        digit = (x % 10).astype(np.uint8) + 48
+        out[:, width_int - 1 - p] = digit if p == 0 else np.where(count > p, digit, 0)
+        x = x // 10
+    rows = np.flatnonzero(negative)
+    out[rows, width_int - 1 - count[rows]] = ord("-")
+    if decimals:
+        out[:, width_int] = ord(".")
+        y = fraction
+        for p in range(decimals):
+            out[:, width_int + decimals - p] = (y % 10).astype(np.uint8) + 48
+            y = y // 10
+    return out, unsafe
+
+
+def _render_run(
+    raws: list[str],
+    spans: np.ndarray,
+    fields: list[np.ndarray],
+    letters: Sequence[str],
+    same: np.ndarray,
+) -> str:
+    """Run lines with their axis words (``spans``) replaced by ``letter + field`` words.
+
+    Lines marked ``same`` keep their own axis words. Everything is laid out as one NUL-padded
+    byte matrix (prefix, axis words, suffix) and the padding deleted.
+    """
+    text = np.frombuffer("".join(raws).encode("ascii"), dtype=np.uint8)
+    lens = np.fromiter(map(len, raws), dtype=np.int64, count=len(raws))
+    starts = np.cumsum(lens) - lens
+    lo, hi = spans[:, 0], spans[:, 1]
+
+    def gather(offset: np.ndarray, count: np.ndarray) -> np.ndarray:
+        width = int(count.max()) if len(count) else 0
+        j = np.arange(width)
+        out = text[np.minimum(offset[:, None] + j, len(text) - 1)]
+        out[j >= count[:, None]] = 0
+        return out
+
+    m = len(raws)
+    parts: list[np.ndarray] = []
+    for j, (letter, field) in enumerate(zip(letters, fields, strict=True)):
+        if j:
+            parts.append(np.full((m, 1), 32, dtype=np.uint8))
+        parts.append(np.full((m, 1), ord(letter), dtype=np.uint8))
+        parts.append(field)
+    words = np.concatenate(parts, axis=1)
+    if same.any():
+        own = gather(starts + lo, hi - lo)
+        area = np.zeros((m, max(words.shape[1], own.shape[1])), dtype=np.uint8)
+        area[:, : words.shape[1]] = words
+        area[same] = 0
+        area[same, : own.shape[1]] = own[same]
+        words = area
+    matrix = np.concatenate((gather(starts, lo), words, gather(starts + hi, lens - hi)), axis=1)
+    return matrix.tobytes().translate(None, b"\0").decode("ascii")
