@@ -8,7 +8,10 @@ each on one core:
 - write unchanged: ``ProgramWriter.motion(block, block.points)`` (zero corrections, byte for byte);
 - write corrected: every axis value shifted by 1.23 µm / µdeg, so every axis word is rewritten;
 - pipeline: read → shift → write in one streaming loop (what the compensation does, without the
-  compensation itself).
+  compensation itself);
+- the same three through the vectorised path: ``ProgramReader.batches()`` (runs of simple lines
+  as :class:`~machtool.gcode.runs.LineRun` arrays) and ``ProgramWriter.motion_run``, which is
+  what :func:`machtool.ephemeral.compensate_program` uses.
 
 The machine's speed is shown by a reference loop (``for i in range(10**6): x += i``), so that the
 numbers can be compared between machines (about 30 ms on a typical desktop core, Python 3.11).
@@ -25,7 +28,10 @@ import sys
 import time
 from operator import add
 
+import numpy as np
+
 from machtool.gcode import BlockKind, ProgramReader, ProgramWriter
+from machtool.gcode.runs import LineRun
 
 AXES = ("X", "Y", "Z", "B", "C")
 SHIFT = 0.00123
@@ -90,16 +96,52 @@ def bench_pipeline(lines: list[str]) -> float:
     return time.perf_counter() - t0
 
 
+def bench_batches(lines: list[str]) -> float:
+    t0 = time.perf_counter()
+    for _ in ProgramReader(lines, axes=AXES).batches():
+        pass
+    return time.perf_counter() - t0
+
+
+def _write_batches(items: list, shift: float, out: io.StringIO) -> None:
+    writer = ProgramWriter(out, axes=AXES)
+    for item in items:
+        if isinstance(item, LineRun):
+            writer.motion_run(item, item.ends + shift if shift else item.ends)
+        elif item.kind is BlockKind.MOTION:
+            writer.motion(item, [tuple(v + shift for v in p) for p in item.points])
+        else:
+            writer.copy(item)
+
+
+def bench_write_runs(items: list, shift: float) -> tuple[float, str]:
+    out = io.StringIO(newline="")
+    t0 = time.perf_counter()
+    _write_batches(items, shift, out)
+    return time.perf_counter() - t0, out.getvalue()
+
+
+def bench_pipeline_runs(lines: list[str]) -> float:
+    out = io.StringIO(newline="")
+    t0 = time.perf_counter()
+    for items in ProgramReader(lines, axes=AXES).batches():
+        _write_batches(items, SHIFT, out)
+    return time.perf_counter() - t0
+
+
 def main() -> None:
     n = int(sys.argv[1]) if len(sys.argv) > 1 else 1_000_000
     repeats = int(sys.argv[2]) if len(sys.argv) > 2 else 1
     lines = make_program(n)
     gc.freeze()  # the source lines live through the whole benchmark: keep them out of the GC
-    best = {"ref": 1e9, "read": 1e9, "same": 1e9, "corr": 1e9, "pipe": 1e9}
+    best = dict.fromkeys(("ref", "read", "same", "corr", "pipe", "vread", "vsame", "vcorr",
+                          "vpipe"), 1e9)
     for _ in range(repeats):
         best["ref"] = min(best["ref"], reference_loop())
         best["pipe"] = min(best["pipe"], bench_pipeline(lines))
         best["read"] = min(best["read"], bench_read(lines))
+        best["vpipe"] = min(best["vpipe"], bench_pipeline_runs(lines))
+        best["vread"] = min(best["vread"], bench_batches(lines))
     # The write passes need every block in memory at once (not so in real use, which streams).
     blocks = list(ProgramReader(lines, axes=AXES).blocks())
     same_points = [b.points for b in blocks]
@@ -112,6 +154,18 @@ def main() -> None:
             raise SystemExit("zero-correction output differs from the source")
         best["same"] = min(best["same"], t)
         best["corr"] = min(best["corr"], bench_write(blocks, shifted)[0])
+    items = [item for group in ProgramReader(lines, axes=AXES).batches() for item in group]
+    expected = bench_write(blocks, shifted)[1]
+    for _ in range(repeats):
+        t, text = bench_write_runs(items, 0.0)
+        if text != "".join(lines):
+            raise SystemExit("zero-correction output of the runs differs from the source")
+        best["vsame"] = min(best["vsame"], t)
+        t, text = bench_write_runs(items, SHIFT)
+        if text != expected:
+            raise SystemExit("the runs' output differs from the per-line writer's")
+        best["vcorr"] = min(best["vcorr"], t)
+    runs = sum(len(i) for i in items if isinstance(i, LineRun))
 
     def row(name: str, t: float) -> str:
         return f"| {name:<30} | {t:8.2f} s | {t / n * 1e6:7.2f} µs | {n / t:11,.0f} |"
@@ -124,6 +178,11 @@ def main() -> None:
     print(row("write, zero corrections", best["same"]))
     print(row("write, all words corrected", best["corr"]))
     print(row("read + shift + write (stream)", best["pipe"]))
+    print(row("read, batches (LineRuns)", best["vread"]))
+    print(row("write runs, zero corrections", best["vsame"]))
+    print(row("write runs, all corrected", best["vcorr"]))
+    print(row("batches + shift + runs (stream)", best["vpipe"]))
+    print(f"{runs:,} of {n:,} lines read as runs ({np.round(100 * runs / n, 1)} %)")
 
 
 if __name__ == "__main__":

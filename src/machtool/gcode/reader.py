@@ -468,7 +468,12 @@ class ProgramReader:
             if done < a:
                 items.extend(self._blocks(group[done:a], n + done))
             fast_ok, _, plain, _, _, _ = self._fast_state()
-            if fast_ok and plain:
+            if not (fast_ok and plain):
+                # The run's first line may set what it lacks (the first G0 after the header).
+                items.extend(self._blocks(group[a : a + 1], n + a))
+                a += 1
+                fast_ok, _, plain, _, _, _ = self._fast_state()
+            if fast_ok and plain and b - a >= MIN_RUN:
                 items.append(self._run(group, n, a, b, scan, int(row[a])))
             else:
                 items.extend(self._blocks(group[a:b], n + a))

@@ -174,10 +174,13 @@ def scan_lines(lines: Sequence[str], axes: Sequence[str]) -> LineScan:
         return _empty(k, n)
     first, f_index, g_index, ntok = np.array(table_rows, dtype=np.int64)[kid[valid]].T
     vtext = "".join(compress(lines, valid)).encode("ascii")
-    with warnings.catch_warnings():  # "could not be read to its end": handled below
-        warnings.simplefilter("ignore", DeprecationWarning)
-        values = np.fromstring(vtext.translate(_LETTERS_TO_SPACE), sep=" ")
-    if len(values) != int(ntok.sum()):
+    try:
+        with warnings.catch_warnings():  # older numpy warns where newer raises: handled below
+            warnings.simplefilter("ignore", DeprecationWarning)
+            values = np.fromstring(vtext.translate(_LETTERS_TO_SPACE), sep=" ")
+    except ValueError:  # "string or file could not be read to its end"
+        values = None
+    if values is None or len(values) != int(ntok.sum()):
         # Numbers with two points or no digit (fromstring stops or splits there): drop their
         # lines and scan again.
         return _rescan(lines, axes, c, cum, valid)

@@ -429,7 +429,13 @@ class ProgramWriter:
         ok = single & (same | (np.min(np.abs(last - ends), axis=1) >= self._near_run))
         ok &= np.all(np.isfinite(last), axis=1)
         ok &= ~np.any(np.signbit(last) & (last > -0.1 - 1e-6), axis=1)
-        if self._strip or run.state.inch or run.state.incremental or ends.shape[1] != self._nax:
+        if (
+            self._strip
+            or min(self._dec_mm) == 0  # "%.0f" has no point: the general path writes "3.0"
+            or run.state.inch
+            or run.state.incremental
+            or ends.shape[1] != self._nax
+        ):
             ok[:] = False
         fields: tuple[np.ndarray, ...] = ()
         if ok.any():
@@ -585,7 +591,7 @@ class ProgramWriter:
         hot = None
         pairs = plan.pairs
         nax = len(self.axes)
-        if len(pairs) == nax and not self._strip:
+        if len(pairs) == nax and not self._strip and min(self._dec_mm) > 0:
             words = [vi for vi, _ in pairs]
             if words == list(range(words[0], words[0] + nax)):
                 order = [ai for _, ai in pairs]
@@ -783,6 +789,11 @@ class ProgramWriter:
         eob = ";" if block.text.rstrip().endswith(";") else ""
         letters = self.axes
         strip = self._strip
+        # Texts of the written position (absolute mode), kept as the position moves.
+        pos_txt = [spec % (v / s) for spec, v, s in zip(specs, pos, scales, strict=True)]
+        # A fixed-decimals text is final unless zeros are stripped or it reads -0.
+        plain = not strip and min(self._dec_in if block.state.inch else self._dec_mm) > 0
+        feed_memo: tuple[float | None, str] = (None, "")
         for j in range(len(points) - 1):
             p = points[j]
             words = head + prefix if j == 0 else list(head)
@@ -800,10 +811,14 @@ class ProgramWriter:
                     if v == pos[i]:
                         continue
                     a = specs[i] % (v / s)
-                    if a == specs[i] % (pos[i] / s):
+                    if a == pos_txt[i]:
                         continue
-                    txt = _finish(a, strip, False, True)
+                    if plain and not (a[0] == "-" and not a.strip("-0.")):
+                        txt = a
+                    else:
+                        txt = _finish(a, strip, False, True)
                     pos[i] = float(txt) * s
+                    pos_txt[i] = specs[i] % (pos[i] / s)
                 words.append(letter + txt)
                 moved = True
             f = feeds[j] if feeds is not None else None
@@ -813,8 +828,9 @@ class ProgramWriter:
                 if current != block.feed:
                     f = block.feed
             if f is not None:
-                ftxt = self._feed_text(block, f, None)
-                words.append("F" + ftxt)
+                if feed_memo[0] != f:
+                    feed_memo = (f, self._feed_text(block, f, None))
+                words.append("F" + feed_memo[1])
                 self._out_f = f
             if not moved and (j > 0 or not prefix):
                 continue
