@@ -650,16 +650,22 @@ def _compensate_chunk(compensator: PointCompensator, data: _ChunkInput, detail: 
     unconverged = 0
     tools = data.tools[point_block]
     lines = data.lines[point_block]
-    for tool in np.unique(tools):
-        mask = np.isnan(tools) if np.isnan(tool) else tools == tool
+    tool_lengths = np.unique(tools)
+    for tool in tool_lengths:
         machine = compensator.machines.get(None if np.isnan(tool) else float(tool))
-        result, compensated_program = compensator.run(machine, program[mask], lines[mask])
-        out_program[mask] = compensated_program
-        nominal[mask] = result.nominal
-        compensated[mask] = result.compensated
-        before[mask] = result.before
-        after[mask] = result.after
-        iterations[mask] = result.iterations
+        if len(tool_lengths) == 1:  # one tool: no masked copies (most programs, most chunks)
+            result, out_program = compensator.run(machine, program, lines)
+            nominal, compensated = result.nominal, result.compensated
+            before, after, iterations = result.before, result.after, result.iterations
+        else:
+            mask = np.isnan(tools) if np.isnan(tool) else tools == tool
+            result, compensated_program = compensator.run(machine, program[mask], lines[mask])
+            out_program[mask] = compensated_program
+            nominal[mask] = result.nominal
+            compensated[mask] = result.compensated
+            before[mask] = result.before
+            after[mask] = result.after
+            iterations[mask] = result.iterations
         unconverged += int(np.count_nonzero(~result.converged))
     maxima = tuple(float(np.sqrt(np.max(np.einsum("ij,ij->i", t[:, k], t[:, k]))))
                    for t in (before, after) for k in (slice(0, 3), slice(3, 6)))

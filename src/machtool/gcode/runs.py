@@ -174,17 +174,25 @@ def scan_lines(lines: Sequence[str], axes: Sequence[str]) -> LineScan:
         return _empty(k, n)
     first, f_index, g_index, ntok = np.array(table_rows, dtype=np.int64)[kid[valid]].T
     vtext = "".join(compress(lines, valid)).encode("ascii")
-    try:
-        with warnings.catch_warnings():  # older numpy warns where newer raises: handled below
-            warnings.simplefilter("ignore", DeprecationWarning)
-            values = np.fromstring(vtext.translate(_LETTERS_TO_SPACE), sep=" ")
-    except ValueError:  # "string or file could not be read to its end"
-        values = None
+    tstart = np.cumsum(ntok) - ntok
+    vc = c if valid.all() else np.frombuffer(
+        vtext.translate(_class_table("FGN" + "".join(axes))), dtype=np.uint8)
+    letter_at = np.flatnonzero(vc == _LETTER)
+    vlens = lens[valid]
+    vstart = np.cumsum(vlens) - vlens
+    line_stop = vstart + vlens - 1 - (vc[vstart + vlens - 2] == _CR)
+    values = None
+    if len(letter_at) == int(ntok.sum()):
+        token_end = np.empty(len(letter_at), dtype=np.int64)
+        token_end[:-1] = letter_at[1:] - 1
+        token_end[tstart + ntok - 1] = line_stop
+        values = _parse_numbers(vtext, vc, letter_at, token_end)
+    if values is None:
+        values = _parse_floats(vtext)
     if values is None or len(values) != int(ntok.sum()):
         # Numbers with two points or no digit (fromstring stops or splits there): drop their
         # lines and scan again.
         return _rescan(lines, axes, c, cum, valid)
-    tstart = np.cumsum(ntok) - ntok
     ends = values[(tstart + first)[:, None] + np.arange(n)]
     has_g = g_index >= 0
     gv = np.where(has_g, values[tstart + np.maximum(g_index, 0)], -1.0)
@@ -194,14 +202,9 @@ def scan_lines(lines: Sequence[str], axes: Sequence[str]) -> LineScan:
     if not np.all(np.isfinite(values)):
         ok &= np.logical_and.reduceat(np.isfinite(values), tstart)
     # Axis span: from the letter of the first axis word to the end of the last one.
-    vc = np.frombuffer(vtext.translate(_class_table("FGN" + "".join(axes))), dtype=np.uint8)
-    letter_at = np.flatnonzero(vc == _LETTER)
-    vlens = lens[valid]
-    vstart = np.cumsum(vlens) - vlens
     span_start = letter_at[tstart + first] - vstart
     last = tstart + first + n - 1
     following = np.minimum(last + 1, len(letter_at) - 1)
-    line_stop = vstart + vlens - 1 - (vc[vstart + vlens - 2] == _CR)
     stop = np.where(last + 1 < tstart + ntok, letter_at[following] - 1, line_stop) - vstart
     spans = np.stack((span_start, stop), axis=1)
     if not ok.all():
@@ -209,6 +212,57 @@ def scan_lines(lines: Sequence[str], axes: Sequence[str]) -> LineScan:
         valid[where[~ok]] = False
         ends, gv, fv, spans = ends[ok], gv[ok], fv[ok], spans[ok]
     return LineScan(valid=valid, ends=ends, mword=gv.astype(np.int8), fvalue=fv, spans=spans)
+
+
+_POW10 = 10.0 ** np.arange(23)
+
+
+def _parse_numbers(
+    text: bytes, c: np.ndarray, letter_at: np.ndarray, token_end: np.ndarray
+) -> np.ndarray | None:
+    """The numbers of valid lines as integers over powers of ten (4× faster than strtod).
+
+    Every number is read as the integer of its digits (``fromstring`` of int64 with the points
+    deleted) and divided by ``10^decimals``: both exact below 2^53 and 10^22, so the one
+    correctly rounded division gives the double nearest to the decimal text, as ``float``.
+    None when a number has more than 15 digits or 22 decimals, two points or no digit (then
+    :func:`_parse_floats` and the rescan take over).
+    """
+    length = token_end - letter_at - 1  # sign, digits and point
+    dots = np.flatnonzero(c == _DOT)
+    token = np.searchsorted(token_end, dots)
+    if len(token) > 1 and np.any(token[1:] == token[:-1]):
+        return None
+    decimals = np.zeros(len(letter_at), dtype=np.int64)
+    decimals[token] = token_end[token] - dots - 1
+    signed = c[letter_at + 1] == _SIGN
+    digits = length - signed
+    digits[token] -= 1
+    if len(digits) == 0 or digits.min() < 1 or digits.max() > 15 or decimals.max() > 22:
+        return None
+    try:
+        mantissa = np.fromstring(text.translate(_LETTERS_TO_SPACE, b"."), dtype=np.int64, sep=" ")
+    except ValueError:  # pragma: no cover - the grammar and the checks above exclude it
+        return None
+    if len(mantissa) != len(letter_at):  # pragma: no cover - as above
+        return None
+    values = mantissa / _POW10[decimals]
+    negative_zero = (mantissa == 0) & signed
+    if negative_zero.any():
+        values[negative_zero] = np.where(
+            np.frombuffer(text, dtype=np.uint8)[letter_at[negative_zero] + 1] == ord("-"),
+            -0.0, 0.0)
+    return values
+
+
+def _parse_floats(text: bytes) -> np.ndarray | None:
+    """The numbers of valid lines by ``numpy.fromstring`` (strtod); None where it stops."""
+    try:
+        with warnings.catch_warnings():  # older numpy warns where newer raises
+            warnings.simplefilter("ignore", DeprecationWarning)
+            return np.fromstring(text.translate(_LETTERS_TO_SPACE), sep=" ")
+    except ValueError:  # "string or file could not be read to its end"
+        return None
 
 
 def _rescan(
