@@ -6,6 +6,7 @@ from __future__ import annotations
 import copy
 import itertools
 import math
+import re
 import tempfile
 from pathlib import Path
 from typing import Any
@@ -145,11 +146,25 @@ def _check(errors: ErrorSet, expected: dict[str, Any]) -> None:
                     assert math.isclose(row[power], want, rel_tol=1e-12, abs_tol=1e-300)
 
 
+class _Yaml12Dumper(yaml.SafeDumper):
+    """PyYAML's safe dumper, quoting strings that YAML 1.2 reads as floats (1e-5, 0E0)."""
+
+
+_Yaml12Dumper.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"^[-+]?(?:[0-9][0-9_]*(?:\.[0-9_]*)?|\.[0-9_]+)[eE][-+]?[0-9]+$"),
+    list("-+0123456789."),
+)
+
+
 @settings(max_examples=100, deadline=None)
 @given(documents())
 def test_valid_documents_load(case: tuple[dict[str, Any], dict[str, Any]]) -> None:
     document, expected = case
-    errors = loads_error_yaml(yaml.safe_dump(document, allow_unicode=True), file="gen.yaml")
+    # Error files are read with YAML 1.2 floats ("0E0" is a number): write strings that look
+    # like one quoted, as a user must.
+    text = yaml.dump(document, Dumper=_Yaml12Dumper, allow_unicode=True)
+    errors = loads_error_yaml(text, file="gen.yaml")
     _check(errors, expected)
     # and write back exactly
     assert loads_error_yaml(dumps_error_yaml(errors)) == errors

@@ -181,6 +181,10 @@ def _dumper_class() -> type[yaml.SafeDumper]:
         text = f"{mantissa}e{sign}{digits.zfill(2)}"
         return dumper.represent_scalar("tag:yaml.org,2002:float", text)
 
+    # Quote strings that read back as YAML 1.2 floats ("1e5"), as the loader reads them.
+    ErrorFileDumper.add_implicit_resolver(
+        "tag:yaml.org,2002:float", re.compile(_FLOAT_12), list("-+0123456789.")
+    )
     ErrorFileDumper.add_representer(Decimal, decimal)
     ErrorFileDumper.add_representer(FlowList, flow_list)
     ErrorFileDumper.add_representer(FlowDict, flow_dict)
