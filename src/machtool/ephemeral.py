@@ -9,13 +9,19 @@ Data flow, one chunk of blocks at a time (a million-block program never sits in 
       ──checks──▶ finite, within axis limits, |Δ| ≤ max correction
       ──writer──▶ G-code lines (TCP programs: nominal forward kinematics back to X Y Z)
 
+Runs of simple motion lines travel as :class:`~machtool.gcode.runs.LineRun` arrays from the
+reader to the writer, never as one Python object per line. For programs over 5 MB a process
+pool scans the text for runs ahead of the reader and splits, compensates, checks and formats
+chunks, while this process interprets the modal state and writes, in source order.
+
 Choices (where the SPEC is silent):
 
 - Only feed moves (G1, and the chords of linearised G2/G3 arcs) are split; rapid G0 moves are
   compensated at their end points only, since a control does not interpolate them along a line.
 - A segment of a feed move is split into ``ceil(L / max_segment)`` equal parts in axis space
   (program space with ``--program-frame tcp``), ``L`` the tool-tip path length relative to the
-  workpiece estimated from 8 sub-chords of the nominal tool-tip path.
+  workpiece estimated from 8 sub-chords of the nominal tool-tip path; a segment whose rigorous
+  upper bound (:meth:`PointCompensator.length_bounds`) is below the maximum is not measured.
 - Under G93 (inverse time) the F number of each part is the block's F divided by the part's
   fraction of the block's path length; under G94/G95 inserted lines carry the block's F.
 - The tool length of a block is ``--tool-length`` if given, else the H number's entry of the
