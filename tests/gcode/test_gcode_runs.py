@@ -142,16 +142,28 @@ def _simple_line(
     rng: random.Random, axes: Sequence[str], pool: Sequence[str], endings: Sequence[str]
 ) -> str:
     """A simple direct motion line (what a run is made of), with its line ending, its numbers
-    taken from ``pool``."""
-    items = [" ".join(a + rng.choice(pool) for a in axes)]
+    taken from ``pool``; single-spaced (canonical) two times in three, else packed or spaced
+    (blanks between words, between a letter and its number, at the start and the end)."""
+    items = [[a + rng.choice(pool) for a in axes]]
     if rng.randrange(3) == 0:
-        items.append(rng.choice(G_WORDS))
+        items.append([rng.choice(G_WORDS)])
     if rng.randrange(4) == 0:
-        items.append("F" + rng.choice(pool).lstrip("-"))
+        items.append(["F" + rng.choice(pool).lstrip("-")])
     rng.shuffle(items)
     if rng.randrange(4) == 0:
-        items.insert(0, "N" + rng.choice(["1", "0010", "99999", "5."]))
-    return " ".join(items) + rng.choice(endings)
+        items.insert(0, ["N" + rng.choice(["1", "0010", "99999", "5."])])
+    words = [w for item in items for w in item]
+    layout = rng.randrange(6)
+    if layout < 4:
+        return " ".join(words) + rng.choice(endings)
+    if layout == 4:
+        return "".join(words) + rng.choice(endings)
+
+    def blanks(low: int) -> str:
+        return " " * rng.randint(low, 3)
+
+    spaced = [w[0] + blanks(0) + w[1:] for w in words]
+    return blanks(0) + "".join(w + blanks(0) for w in spaced) + rng.choice(endings)
 
 
 @st.composite
@@ -472,13 +484,22 @@ SCAN_CASES = [
     ("X.123456789012345678 Y-9876543.21 Z0 B0. C-.5\n", True),
     ("X1 Y2 Z3 B4 C5", False),  # no line ending
     ("X1 Y2 Z3 B4 C5\r", False),  # lone CR
-    ("X1 Y2 Z3 B4 C5 \n", False),
-    (" X1 Y2 Z3 B4 C5\n", False),
-    ("X1  Y2 Z3 B4 C5\n", False),
+    # Packed and spaced words are runs too (read as the lexer reads them).
+    ("X1 Y2 Z3 B4 C5 \n", True),
+    (" X1 Y2 Z3 B4 C5\n", True),
+    ("X1  Y2 Z3 B4 C5\n", True),
+    ("X1Y2Z3B4C5\n", True),
+    ("X1. Y2. Z3. B4.C5.\n", True),
+    ("G1  X   7.259  Y  39.853  Z   1.154  B -53.585  C -257.043  F 636\r\n", True),
+    ("N7G0X-.5Y+2.Z3B4C5F10.\n", True),
     ("X1\tY2 Z3 B4 C5\n", False),
     ("x1 Y2 Z3 B4 C5\n", False),
-    ("X1Y2Z3B4C5\n", False),
-    ("X1. Y2. Z3. B4.C5.\n", False),
+    ("X1 2 Y2 Z3 B4 C5\n", False),  # a number after a number
+    ("X - 1 Y2 Z3 B4 C5\n", False),  # blank after the sign: left to the lexer
+    ("X1 -2 Y2 Z3 B4 C5\n", False),
+    ("X1-2 Y2 Z3 B4 C5\n", False),
+    ("X 1 Y 2 Z 3 B 4 C 5 \n", True),
+    ("   \n", False),
     ("X1 Y2 Z3 B4\n", False),
     ("Y2 X1 Z3 B4 C5\n", False),
     ("X1 Y2 Z3 F1 B4 C5\n", False),  # axes not contiguous
@@ -501,26 +522,37 @@ SCAN_CASES = [
 ]
 
 
+_WORD = re.compile(r"([A-Z]) *([-+]?(?:\d+\.?\d*|\.\d+))")
+
+
 def test_scan_lines_valid_mask_values_and_spans() -> None:
     lines = [line for line, _ in SCAN_CASES]
     scan = _scan(lines)
     assert scan.valid.tolist() == [v for _, v in SCAN_CASES]
     valid_lines = [line for line, v in SCAN_CASES if v]
     assert scan.ends.shape == (len(valid_lines), 5)
-    assert scan.spans.shape == (len(valid_lines), 2)
+    assert scan.numbers.shape == (len(valid_lines), 5, 2)
     for row, line in enumerate(valid_lines):
-        words = line.split()
-        axis_words = [w for w in words if w[0] in BC]
-        expected = [float(w[1:]) for w in axis_words]
+        words = list(_WORD.finditer(line))
+        axis_words = [m for m in words if m.group(1) in BC]
+        expected = [float(m.group(2)) for m in axis_words]
         assert [repr(v) for v in scan.ends[row].tolist()] == [repr(v) for v in expected]
-        a, b = scan.spans[row].tolist()
-        assert line[a:b] == " ".join(axis_words), line
-        g = [w for w in words if w[0] == "G"]
-        assert int(scan.mword[row]) == (-1 if not g else int(float(g[0][1:])))
-        f = [w for w in words if w[0] == "F"]
+        spans = [list(pair) for pair in scan.numbers[row].tolist()]
+        assert spans == [[m.start(2), m.end(2)] for m in axis_words], line
+        assert scan.leadless[row].tolist() == [
+            m.group(2).lstrip("+-").startswith(".") for m in axis_words
+        ]
+        body = line.rstrip("\r\n")
+        canonical = body == " ".join(m.group(0) for m in words) and " " not in "".join(
+            m.group(0) for m in words
+        )
+        assert bool(scan.canonical[row]) == canonical, line
+        g = [m for m in words if m.group(1) == "G"]
+        assert int(scan.mword[row]) == (-1 if not g else int(float(g[0].group(2))))
+        f = [m for m in words if m.group(1) == "F"]
         fv = float(scan.fvalue[row])
         if f:
-            assert repr(fv) == repr(float(f[0][1:]))
+            assert repr(fv) == repr(float(f[0].group(2)))
         else:
             assert math.isnan(fv)
 
@@ -559,13 +591,12 @@ def test_scan_lines_parses_like_float(lines: list[str]) -> None:
     scan = _scan(lines)
     assert scan.valid.all()
     for row, line in enumerate(lines):
-        words = line.split()
-        axis_words = [w for w in words if w[0] in BC]
+        axis_words = [m for m in _WORD.finditer(line) if m.group(1) in BC]
         assert [repr(v) for v in scan.ends[row].tolist()] == [
-            repr(float(w[1:])) for w in axis_words
+            repr(float(m.group(2))) for m in axis_words
         ]
-        a, b = scan.spans[row].tolist()
-        assert line[a:b] == " ".join(axis_words)
+        numbers = [line[a:b] for a, b in scan.numbers[row].tolist()]
+        assert numbers == [m.group(2) for m in axis_words]
 
 
 # ---------------------------------------------------------------------------- 3. writer

@@ -496,8 +496,9 @@ class ProgramReader:
         feed = np.where(with_f >= 0, fvalue[np.maximum(with_f, 0)], initial)
         run = LineRun(
             first_line=n + a + 1, raws=group[a:b], start=self._pos, ends=ends, motion=motion,
-            mword=mword, feed=feed, spans=scan.spans[r : r + k], state=self._snap,
-            shape_of=self._shape,
+            mword=mword, feed=feed, numbers=scan.numbers[r : r + k],
+            canonical=scan.canonical[r : r + k], leadless=scan.leadless[r : r + k],
+            state=self._snap, shape_of=self._shape, dialect=self._dialect,
         )  # fmt: skip
         self._pos = tuple(ends[-1].tolist())
         self._motion = int(motion[-1])

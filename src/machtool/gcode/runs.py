@@ -1,25 +1,30 @@
 """Runs of simple motion lines, read and written as arrays (the vectorised text path).
 
-CAM output is mostly lines like ``X12.3456 Y-4.5 Z100. B30.12345 C-170.5``: single-spaced words
-of every machine axis in machine order, perhaps with a leading N, a G0/G1 and an F. Read one by
-one, each such line costs microseconds of Python; :func:`scan_lines` checks and parses thousands
-of them at once with numpy, and :class:`~machtool.gcode.ProgramReader` returns consecutive ones
-as one :class:`LineRun` (arrays instead of :class:`~machtool.gcode.Block` objects), which the
-pipeline compensates and :meth:`~machtool.gcode.ProgramWriter.motion_run` writes back as arrays.
+CAM output is mostly lines like ``X12.3456 Y-4.5 Z100. B30.12345 C-170.5``: words of every
+machine axis in machine order, perhaps with a leading N, a G0/G1 and an F. Read one by one, each
+such line costs microseconds of Python (tens when its words are packed or spaced);
+:func:`scan_lines` checks and parses thousands of them at once with numpy, and
+:class:`~machtool.gcode.ProgramReader` returns consecutive ones as one :class:`LineRun` (arrays
+instead of :class:`~machtool.gcode.Block` objects), which the pipeline compensates and
+:meth:`~machtool.gcode.ProgramWriter.motion_run` writes back as arrays.
 
 The scanner accepts a strict subset of what the reader's per-line path reads the same way, so a
 run means exactly what its lines read one by one would (:meth:`LineRun.block` builds that
 Block, and the writer falls back to it for any line it cannot write as an array):
 
-- ASCII only; words ``letter [sign] digits-with-at-most-one-point`` (at least one digit), the
-  letters upper-case machine axes, F, G or N; single spaces between words, none at the ends; the
-  line ends with ``\\n`` or ``\\r\\n``;
+- ASCII only; words ``letter [spaces] [sign] digits-with-at-most-one-point`` (at least one
+  digit), the letters upper-case machine axes, F, G or N; words packed (``X1.Y2.``) or separated
+  by spaces, spaces also at the start and the end; the line ends with ``\n`` or ``\r\n``;
 - the word letters form a *direct* reader shape (see ``reader.Shape``): every machine axis once,
   contiguous and in machine order, N only first;
 - G is 0 or 1, F is not negative, every number is finite.
 
-Numbers are parsed by ``numpy.fromstring``, which rounds decimal text to the nearest double as
-``float`` does.
+*Canonical* lines (single spaces between words, none elsewhere) are what the reader's per-line
+fast path reads (Blocks with words and a shape plan); the others go through its lexer (Blocks
+with separators), and the writer treats the two kinds as its hot and general paths do.
+
+Numbers are read as int64 digits over powers of ten, or by ``numpy.fromstring``: both round
+decimal text to the nearest double as ``float`` does.
 """
 
 from __future__ import annotations
@@ -33,6 +38,8 @@ from itertools import compress
 import numpy as np
 
 from machtool.gcode.block import Block, BlockKind
+from machtool.gcode.dialects import Dialect
+from machtool.gcode.lexer import lex_line
 from machtool.gcode.modal import ModalState, Motion
 
 __all__ = ["LineRun", "LineScan", "direct_plan", "scan_lines"]
@@ -43,18 +50,26 @@ MIN_RUN = 32
 # Character classes of the scanner.
 _OTHER, _LETTER, _DIGIT, _DOT, _SIGN, _SPACE, _CR, _LF = range(8)
 _ALLOWED_NEXT = {
-    _LETTER: (_DIGIT, _DOT, _SIGN),
+    _LETTER: (_DIGIT, _DOT, _SIGN, _SPACE),
     _SIGN: (_DIGIT, _DOT),
-    _DIGIT: (_DIGIT, _DOT, _SPACE, _CR, _LF),
-    _DOT: (_DIGIT, _SPACE, _CR, _LF),
-    _SPACE: (_LETTER,),
+    _DIGIT: (_DIGIT, _DOT, _SPACE, _CR, _LF, _LETTER),
+    _DOT: (_DIGIT, _SPACE, _CR, _LF, _LETTER),
+    _SPACE: (_LETTER, _SPACE, _DIGIT, _DOT, _SIGN, _CR, _LF),
     _CR: (_LF,),
-    _LF: (_LETTER,),
+    _LF: (_LETTER, _SPACE),
 }
 _PAIR_OK = np.zeros(64, dtype=bool)
 for _a, _nexts in _ALLOWED_NEXT.items():
     for _b in _nexts:
         _PAIR_OK[_a * 8 + _b] = True
+# Pairs that make a line non-canonical: packed words, a space after a letter, two spaces,
+# spaces before the line ending, and (below) a space at the line start.
+_PAIR_LOOSE = np.zeros(64, dtype=bool)
+for _a, _b in ((_DIGIT, _LETTER), (_DOT, _LETTER), (_LETTER, _SPACE), (_SPACE, _SPACE),
+               (_SPACE, _CR), (_SPACE, _LF), (_LF, _SPACE)):
+    _PAIR_LOOSE[_a * 8 + _b] = True
+_NUMBER_CLASS = np.zeros(8, dtype=bool)
+_NUMBER_CLASS[[_DIGIT, _DOT, _SIGN]] = True
 _MOTIONS = (Motion.RAPID, Motion.LINEAR)
 
 
@@ -87,14 +102,20 @@ class LineScan:
         ends: Axis values of the valid lines, in machine order [as written], (V, n).
         mword: Motion word of each valid line: -1 none, 0 (G0) or 1 (G1), (V,).
         fvalue: F word of each valid line, NaN if none, (V,).
-        spans: Character offsets (start, stop) of the axis words in each valid line, (V, 2).
+        numbers: Character offsets (start, stop) of each axis word's number in its line,
+            machine order, (V, n, 2).
+        canonical: Whether the line is canonical (single spaces between words only), (V,).
+        leadless: Whether an axis number is written without a digit before its point
+            (``.5``, ``-.5``), (V, n).
     """
 
     valid: np.ndarray
     ends: np.ndarray
     mword: np.ndarray
     fvalue: np.ndarray
-    spans: np.ndarray
+    numbers: np.ndarray
+    canonical: np.ndarray
+    leadless: np.ndarray
 
 
 @functools.lru_cache(maxsize=4096)
@@ -143,13 +164,31 @@ def scan_lines(lines: Sequence[str], axes: Sequence[str]) -> LineScan:
     bad_lines = np.zeros(k, dtype=bool)
     if len(c) < 2:
         return _empty(k, n)
-    pair_ok = _PAIR_OK[c[:-1] * 8 + c[1:]]
-    bad = np.flatnonzero(~pair_ok)
+    pairs = c[:-1] * 8 + c[1:]
+    bad = np.flatnonzero(~_PAIR_OK[pairs])
     if len(bad):
         at = bad + (c[bad] == _LF)
         bad_lines[np.searchsorted(cum, at, side="right")] = True
-    bad_lines |= c[starts] != _LETTER
+    first_char = c[starts]
+    bad_lines |= (first_char != _LETTER) & (first_char != _SPACE)
     bad_lines |= c[cum - 1] != _LF
+    spaces = c == _SPACE
+    if spaces.any():
+        # A run of spaces lies between a letter and its number, between a number and the next
+        # letter or the line end, or before the first letter; nowhere else.
+        edge = np.diff(np.r_[0, spaces.view(np.int8), 0])
+        run_start, run_stop = np.flatnonzero(edge == 1), np.flatnonzero(edge == -1)
+        before = np.where(run_start > 0, c[np.maximum(run_start - 1, 0)], _LF)
+        after = c[np.minimum(run_stop, len(c) - 1)]
+        number_after = (after == _DIGIT) | (after == _DOT) | (after == _SIGN)
+        ok_run = np.where(
+            before == _LETTER, number_after,
+            np.where((before == _DIGIT) | (before == _DOT),
+                     (after == _LETTER) | (after == _CR) | (after == _LF),
+                     (before == _LF) & (after == _LETTER)))  # fmt: skip
+        wrong = run_start[~ok_run]
+        if len(wrong):
+            bad_lines[np.searchsorted(cum, wrong, side="right")] = True
     valid = ~bad_lines
     if not valid.any():
         return _empty(k, n)
@@ -172,24 +211,28 @@ def scan_lines(lines: Sequence[str], axes: Sequence[str]) -> LineScan:
     valid &= kid >= 0
     if not valid.any():
         return _empty(k, n)
+    loose = np.zeros(k, dtype=bool)
+    loose_at = np.flatnonzero(_PAIR_LOOSE[pairs])
+    if len(loose_at):
+        loose[np.searchsorted(cum, loose_at + (c[loose_at] == _LF), side="right")] = True
+    loose |= first_char == _SPACE
     first, f_index, g_index, ntok = np.array(table_rows, dtype=np.int64)[kid[valid]].T
     vtext = "".join(compress(lines, valid)).encode("ascii")
     tstart = np.cumsum(ntok) - ntok
     vc = c if valid.all() else np.frombuffer(
         vtext.translate(_class_table("FGN" + "".join(axes))), dtype=np.uint8)
-    letter_at = np.flatnonzero(vc == _LETTER)
     vlens = lens[valid]
     vstart = np.cumsum(vlens) - vlens
-    line_stop = vstart + vlens - 1 - (vc[vstart + vlens - 2] == _CR)
+    # Number runs (sign, digits, point): one per word, in order.
+    digitish = _NUMBER_CLASS[vc]
+    edge = np.diff(np.r_[0, digitish.view(np.int8), 0])
+    number_start, number_stop = np.flatnonzero(edge == 1), np.flatnonzero(edge == -1)
     values = None
-    if len(letter_at) == int(ntok.sum()):
-        token_end = np.empty(len(letter_at), dtype=np.int64)
-        token_end[:-1] = letter_at[1:] - 1
-        token_end[tstart + ntok - 1] = line_stop
-        values = _parse_numbers(vtext, vc, letter_at, token_end)
+    if len(number_start) == int(ntok.sum()):
+        values = _parse_numbers(vtext, vc, number_start, number_stop)
     if values is None:
         values = _parse_floats(vtext)
-    if values is None or len(values) != int(ntok.sum()):
+    if values is None or len(values) != int(ntok.sum()) or len(number_start) != len(values):
         # Numbers with two points or no digit (fromstring stops or splits there): drop their
         # lines and scan again.
         return _rescan(lines, axes, c, cum, valid)
@@ -201,24 +244,25 @@ def scan_lines(lines: Sequence[str], axes: Sequence[str]) -> LineScan:
     ok = (~has_g | (gv == 0.0) | (gv == 1.0)) & (~has_f | (fv >= 0.0))
     if not np.all(np.isfinite(values)):
         ok &= np.logical_and.reduceat(np.isfinite(values), tstart)
-    # Axis span: from the letter of the first axis word to the end of the last one.
-    span_start = letter_at[tstart + first] - vstart
-    last = tstart + first + n - 1
-    following = np.minimum(last + 1, len(letter_at) - 1)
-    stop = np.where(last + 1 < tstart + ntok, letter_at[following] - 1, line_stop) - vstart
-    spans = np.stack((span_start, stop), axis=1)
+    words = (tstart + first)[:, None] + np.arange(n)  # word index of each axis word
+    numbers = np.stack((number_start[words], number_stop[words]), axis=2) - vstart[:, None, None]
+    lead = number_start[words] + (vc[number_start[words]] == _SIGN)
+    leadless = vc[lead] == _DOT
+    canonical = ~loose[valid]
     if not ok.all():
         where = np.flatnonzero(valid)
         valid[where[~ok]] = False
-        ends, gv, fv, spans = ends[ok], gv[ok], fv[ok], spans[ok]
-    return LineScan(valid=valid, ends=ends, mword=gv.astype(np.int8), fvalue=fv, spans=spans)
+        ends, gv, fv, numbers = ends[ok], gv[ok], fv[ok], numbers[ok]
+        canonical, leadless = canonical[ok], leadless[ok]
+    return LineScan(valid=valid, ends=ends, mword=gv.astype(np.int8), fvalue=fv,
+                    numbers=numbers, canonical=canonical, leadless=leadless)
 
 
 _POW10 = 10.0 ** np.arange(23)
 
 
 def _parse_numbers(
-    text: bytes, c: np.ndarray, letter_at: np.ndarray, token_end: np.ndarray
+    text: bytes, c: np.ndarray, number_start: np.ndarray, number_stop: np.ndarray
 ) -> np.ndarray | None:
     """The numbers of valid lines as integers over powers of ten (4× faster than strtod).
 
@@ -228,14 +272,14 @@ def _parse_numbers(
     None when a number has more than 15 digits or 22 decimals, two points or no digit (then
     :func:`_parse_floats` and the rescan take over).
     """
-    length = token_end - letter_at - 1  # sign, digits and point
+    length = number_stop - number_start  # sign, digits and point
     dots = np.flatnonzero(c == _DOT)
-    token = np.searchsorted(token_end, dots)
+    token = np.searchsorted(number_stop, dots, side="right")
     if len(token) > 1 and np.any(token[1:] == token[:-1]):
         return None
-    decimals = np.zeros(len(letter_at), dtype=np.int64)
-    decimals[token] = token_end[token] - dots - 1
-    signed = c[letter_at + 1] == _SIGN
+    decimals = np.zeros(len(number_start), dtype=np.int64)
+    decimals[token] = number_stop[token] - dots - 1
+    signed = c[number_start] == _SIGN
     digits = length - signed
     digits[token] -= 1
     if len(digits) == 0 or digits.min() < 1 or digits.max() > 15 or decimals.max() > 22:
@@ -244,13 +288,13 @@ def _parse_numbers(
         mantissa = np.fromstring(text.translate(_LETTERS_TO_SPACE, b"."), dtype=np.int64, sep=" ")
     except ValueError:  # pragma: no cover - the grammar and the checks above exclude it
         return None
-    if len(mantissa) != len(letter_at):  # pragma: no cover - as above
+    if len(mantissa) != len(number_start):  # pragma: no cover - as above
         return None
     values = mantissa / _POW10[decimals]
     negative_zero = (mantissa == 0) & signed
     if negative_zero.any():
         values[negative_zero] = np.where(
-            np.frombuffer(text, dtype=np.uint8)[letter_at[negative_zero] + 1] == ord("-"),
+            np.frombuffer(text, dtype=np.uint8)[number_start[negative_zero]] == ord("-"),
             -0.0, 0.0)
     return values
 
@@ -273,23 +317,23 @@ def _rescan(
     valid: np.ndarray,
 ) -> LineScan:
     """Scan again without the lines whose numbers have two points or no digit."""
-    dots = np.flatnonzero(c == _DOT)
-    prev = c[dots - 1]
-    after = c[np.minimum(dots + 1, len(c) - 1)]
-    lone = ((prev == _LETTER) | (prev == _SIGN)) & (
-        (after == _SPACE) | (after == _CR) | (after == _LF)
-    )
-    token = np.searchsorted(np.flatnonzero(c == _LETTER), dots, side="right")
-    twice = np.r_[False, token[1:] == token[:-1]]
+    digitish = _NUMBER_CLASS[c]
+    edge = np.diff(np.r_[0, digitish.view(np.int8), 0])
+    starts, stops = np.flatnonzero(edge == 1), np.flatnonzero(edge == -1)
+    dots = np.searchsorted(stops, np.flatnonzero(c == _DOT), side="right")
+    digits = np.searchsorted(stops, np.flatnonzero(c == _DIGIT), side="right")
+    wrong = (np.bincount(dots, minlength=len(starts)) > 1) | (
+        np.bincount(digits, minlength=len(starts)) == 0)
     bad = np.zeros(len(lines), dtype=bool)
-    bad[np.searchsorted(cum, dots[lone | twice], side="right")] = True
+    bad[np.searchsorted(cum, starts[wrong], side="right")] = True
     if not (bad & valid).any():  # pragma: no cover - the grammar leaves no other cause
         raise RuntimeError("line scan: word count mismatch")
     keep = valid & ~bad
     sub = scan_lines(list(compress(lines, keep)), axes)
     out = np.zeros(len(lines), dtype=bool)
     out[np.flatnonzero(keep)[sub.valid]] = True
-    return LineScan(out, sub.ends, sub.mword, sub.fvalue, sub.spans)
+    return LineScan(out, sub.ends, sub.mword, sub.fvalue, sub.numbers, sub.canonical,
+                    sub.leadless)
 
 
 def _empty(k: int, n: int) -> LineScan:
@@ -298,7 +342,9 @@ def _empty(k: int, n: int) -> LineScan:
         ends=np.empty((0, n)),
         mword=np.empty(0, dtype=np.int8),
         fvalue=np.empty(0),
-        spans=np.empty((0, 2), dtype=np.int64),
+        numbers=np.empty((0, n, 2), dtype=np.int64),
+        canonical=np.empty(0, dtype=bool),
+        leadless=np.empty((0, n), dtype=bool),
     )
 
 
@@ -314,9 +360,12 @@ class LineRun:
         motion: Modal motion of each line (0 rapid, 1 linear), (k,).
         mword: Motion word the line states: -1 none, 0 or 1, (k,).
         feed: F in effect per line [mm/min, or as the feed mode says]; NaN if never set, (k,).
-        spans: Character offsets (start, stop) of the axis words in each line, (k, 2).
+        numbers: Character offsets (start, stop) of each axis word's number, (k, n, 2).
+        canonical: Single spaces between words only (the reader's fast path), (k,).
+        leadless: Axis numbers written without a digit before the point, (k, n).
         state: The modal settings in effect (one snapshot for the whole run).
         shape_of: The reader's shape function (for :meth:`block`).
+        dialect: The reader's dialect (for :meth:`block` of non-canonical lines).
     """
 
     first_line: int
@@ -326,9 +375,12 @@ class LineRun:
     motion: np.ndarray
     mword: np.ndarray
     feed: np.ndarray
-    spans: np.ndarray
+    numbers: np.ndarray
+    canonical: np.ndarray
+    leadless: np.ndarray
     state: ModalState
     shape_of: Callable[[str], object]
+    dialect: Dialect
 
     kind = BlockKind.MOTION
 
@@ -348,15 +400,23 @@ class LineRun:
     def block(self, i: int) -> Block:
         """Line ``i`` of the run as the :class:`~machtool.gcode.Block` the per-line path reads."""
         raw = self.raws[i]
-        toks = raw.split()
         end = tuple(self.ends[i].tolist())
         start = self.start if i == 0 else tuple(self.ends[i - 1].tolist())
         feed = float(self.feed[i])
         mword = int(self.mword[i])
+        if self.canonical[i]:
+            toks = raw.split()
+            segs = None
+            plan = self.shape_of("".join(t[0] for t in toks))
+        else:  # what the reader's lexer makes of it
+            toks = None
+            body = raw[:-2] if raw.endswith("\r\n") else raw[:-1]
+            segs = lex_line(body, dialect=self.dialect, line=self.first_line + i).segs
+            plan = None
         return Block(
             self.first_line + i, raw, BlockKind.MOTION, None, _MOTIONS[int(self.motion[i])],
-            start, (end,), None if feed != feed else feed, self.state, toks, None,
-            None if mword < 0 else mword, self.shape_of("".join(t[0] for t in toks)),
+            start, (end,), None if feed != feed else feed, self.state, toks, segs,
+            None if mword < 0 else mword, plan,
         )  # fmt: skip
 
     def blocks(self) -> list[Block]:

@@ -252,6 +252,7 @@ class ProgramWriter:
         self._nax = len(axes_t)
         # Array path of LineRuns: a line writes only if every value moved this far.
         self._near_run = min(self._near_mm)
+        self._near_axes = np.array(self._near_mm)
         self.lines_written = 0
 
     # ------------------------------------------------------------------ public
@@ -425,8 +426,17 @@ class ProgramWriter:
         ends = run.ends
         same = np.all(last == ends, axis=1)
         # Lines the array path writes: one point, all values equal or all at least one unit
-        # of the last decimal away, finite, none formatted as "-0.0..." (the hot path's test).
-        ok = single & (same | (np.min(np.abs(last - ends), axis=1) >= self._near_run))
+        # of the last decimal away (canonical lines: the hot path's test; others: the general
+        # path's, per axis, and no ".5" style number that would lose its leading zero),
+        # finite, none formatted as "-0.0...".
+        delta = np.abs(last - ends)
+        moved = np.where(
+            run.canonical,
+            np.min(delta, axis=1) >= self._near_run,
+            np.all(delta >= self._near_axes, axis=1)
+            & ~np.any(run.leadless & (np.abs(last) < 1.0), axis=1),
+        )
+        ok = single & (same | moved)
         ok &= np.all(np.isfinite(last), axis=1)
         ok &= ~np.any(np.signbit(last) & (last > -0.1 - 1e-6), axis=1)
         if (
@@ -474,10 +484,7 @@ class ProgramWriter:
         if same[a:b].all():
             self._write("".join(raws))
         else:
-            text = _render_run(
-                raws, run.spans[a:b], [f[a:b] for f in fields], self.axes, same[a:b]
-            )
-            self._write(text)
+            self._write(_render_run(raws, run.numbers[a:b], [f[a:b] for f in fields], same[a:b]))
         self.lines_written += b - a
         j = b - 1
         if same[j]:
@@ -489,6 +496,9 @@ class ProgramWriter:
         self._out_motion = None
         feed = float(run.feed[j])
         self._src_f = None if feed != feed else feed
+        general = np.flatnonzero(~run.canonical[a:b])
+        if len(general):  # the general path keeps the line ending it last wrote
+            self._ending = "\r\n" if raws[general[-1]].endswith("\r\n") else "\n"
 
     def _run_line(
         self,
@@ -1153,20 +1163,18 @@ def _fixed_fields(values: np.ndarray, decimals: int) -> tuple[np.ndarray, np.nda
 
 def _render_run(
     raws: list[str],
-    spans: np.ndarray,
+    numbers: np.ndarray,
     fields: list[np.ndarray],
-    letters: Sequence[str],
     same: np.ndarray,
 ) -> str:
-    """Run lines with their axis words (``spans``) replaced by ``letter + field`` words.
+    """Run lines with their axis numbers (``numbers``: offsets, (m, n, 2)) replaced by fields.
 
-    Lines marked ``same`` keep their own axis words. Everything is laid out as one NUL-padded
-    byte matrix (prefix, axis words, suffix) and the padding deleted.
+    Lines marked ``same`` are kept as they are. Everything is laid out as one NUL-padded byte
+    matrix (the text around the numbers, the fields) and the padding deleted.
     """
     text = np.frombuffer("".join(raws).encode("ascii"), dtype=np.uint8)
     lens = np.fromiter(map(len, raws), dtype=np.int64, count=len(raws))
     starts = np.cumsum(lens) - lens
-    lo, hi = spans[:, 0], spans[:, 1]
 
     def gather(offset: np.ndarray, count: np.ndarray) -> np.ndarray:
         width = int(count.max()) if len(count) else 0
@@ -1175,20 +1183,20 @@ def _render_run(
         out[j >= count[:, None]] = 0
         return out
 
-    m = len(raws)
     parts: list[np.ndarray] = []
-    for j, (letter, field) in enumerate(zip(letters, fields, strict=True)):
-        if j:
-            parts.append(np.full((m, 1), 32, dtype=np.uint8))
-        parts.append(np.full((m, 1), ord(letter), dtype=np.uint8))
+    previous = np.zeros(len(raws), dtype=np.int64)  # end of the last number, in the line
+    for j, field in enumerate(fields):
+        lo, hi = numbers[:, j, 0], numbers[:, j, 1]
+        parts.append(gather(starts + previous, lo - previous))
+        if same.any():
+            own = gather(starts + lo, hi - lo)
+            area = np.zeros((len(raws), max(field.shape[1], own.shape[1])), dtype=np.uint8)
+            area[:, : field.shape[1]] = field
+            area[same] = 0
+            area[same, : own.shape[1]] = own[same]
+            field = area
         parts.append(field)
-    words = np.concatenate(parts, axis=1)
-    if same.any():
-        own = gather(starts + lo, hi - lo)
-        area = np.zeros((m, max(words.shape[1], own.shape[1])), dtype=np.uint8)
-        area[:, : words.shape[1]] = words
-        area[same] = 0
-        area[same, : own.shape[1]] = own[same]
-        words = area
-    matrix = np.concatenate((gather(starts, lo), words, gather(starts + hi, lens - hi)), axis=1)
+        previous = hi
+    parts.append(gather(starts + previous, lens - previous))
+    matrix = np.concatenate(parts, axis=1)
     return matrix.tobytes().translate(None, b"\0").decode("ascii")
