@@ -58,16 +58,16 @@ _ALLOWED_NEXT = {
     _CR: (_LF,),
     _LF: (_LETTER, _SPACE),
 }
-_PAIR_OK = np.zeros(64, dtype=bool)
+# Pair flags: bit 0 allowed, bit 1 makes a line non-canonical ("loose": packed words, blanks
+# after a letter or before a number, two blanks, blanks at the ends).
+_PAIR_FLAGS = np.zeros(64, dtype=np.uint8)
 for _a, _nexts in _ALLOWED_NEXT.items():
     for _b in _nexts:
-        _PAIR_OK[_a * 8 + _b] = True
-# Pairs that make a line non-canonical: packed words, a space after a letter, two spaces,
-# spaces before the line ending, and (below) a space at the line start.
-_PAIR_LOOSE = np.zeros(64, dtype=bool)
+        _PAIR_FLAGS[_a * 8 + _b] = 1
 for _a, _b in ((_DIGIT, _LETTER), (_DOT, _LETTER), (_LETTER, _SPACE), (_SPACE, _SPACE),
-               (_SPACE, _CR), (_SPACE, _LF), (_LF, _SPACE)):
-    _PAIR_LOOSE[_a * 8 + _b] = True
+               (_SPACE, _CR), (_SPACE, _LF), (_LF, _SPACE), (_SPACE, _DIGIT), (_SPACE, _DOT),
+               (_SPACE, _SIGN)):
+    _PAIR_FLAGS[_a * 8 + _b] |= 2
 _NUMBER_CLASS = np.zeros(8, dtype=bool)
 _NUMBER_CLASS[[_DIGIT, _DOT, _SIGN]] = True
 _MOTIONS = (Motion.RAPID, Motion.LINEAR)
@@ -164,16 +164,20 @@ def scan_lines(lines: Sequence[str], axes: Sequence[str]) -> LineScan:
     bad_lines = np.zeros(k, dtype=bool)
     if len(c) < 2:
         return _empty(k, n)
-    pairs = c[:-1] * 8 + c[1:]
-    bad = np.flatnonzero(~_PAIR_OK[pairs])
+    flags = _PAIR_FLAGS[c[:-1] * 8 + c[1:]]
+    bad = np.flatnonzero(flags == 0)
     if len(bad):
         at = bad + (c[bad] == _LF)
         bad_lines[np.searchsorted(cum, at, side="right")] = True
     first_char = c[starts]
     bad_lines |= (first_char != _LETTER) & (first_char != _SPACE)
     bad_lines |= c[cum - 1] != _LF
-    spaces = c == _SPACE
-    if spaces.any():
+    loose = first_char == _SPACE
+    loose_at = np.flatnonzero(flags >= 2)
+    if len(loose_at):
+        loose[np.searchsorted(cum, loose_at + (c[loose_at] == _LF), side="right")] = True
+    if loose.any():
+        spaces = c == _SPACE
         # A run of spaces lies between a letter and its number, between a number and the next
         # letter or the line end, or before the first letter; nowhere else.
         edge = np.diff(np.r_[0, spaces.view(np.int8), 0])
@@ -211,11 +215,6 @@ def scan_lines(lines: Sequence[str], axes: Sequence[str]) -> LineScan:
     valid &= kid >= 0
     if not valid.any():
         return _empty(k, n)
-    loose = np.zeros(k, dtype=bool)
-    loose_at = np.flatnonzero(_PAIR_LOOSE[pairs])
-    if len(loose_at):
-        loose[np.searchsorted(cum, loose_at + (c[loose_at] == _LF), side="right")] = True
-    loose |= first_char == _SPACE
     first, f_index, g_index, ntok = np.array(table_rows, dtype=np.int64)[kid[valid]].T
     vtext = "".join(compress(lines, valid)).encode("ascii")
     tstart = np.cumsum(ntok) - ntok
@@ -223,10 +222,19 @@ def scan_lines(lines: Sequence[str], axes: Sequence[str]) -> LineScan:
         vtext.translate(_class_table("FGN" + "".join(axes))), dtype=np.uint8)
     vlens = lens[valid]
     vstart = np.cumsum(vlens) - vlens
-    # Number runs (sign, digits, point): one per word, in order.
-    digitish = _NUMBER_CLASS[vc]
-    edge = np.diff(np.r_[0, digitish.view(np.int8), 0])
-    number_start, number_stop = np.flatnonzero(edge == 1), np.flatnonzero(edge == -1)
+    canonical = ~loose[valid]
+    if canonical.all():  # a number runs from after its letter to the next blank or line end
+        letter_at = np.flatnonzero(vc == _LETTER)
+        number_start = letter_at + 1
+        number_stop = np.empty_like(letter_at)
+        number_stop[:-1] = letter_at[1:] - 1
+        if len(letter_at) == int(ntok.sum()):
+            last_word = tstart + ntok - 1
+            number_stop[last_word] = vstart + vlens - 1 - (vc[vstart + vlens - 2] == _CR)
+    else:  # number runs (sign, digits, point): one per word, in order
+        digitish = _NUMBER_CLASS[vc]
+        edge = np.diff(np.r_[0, digitish.view(np.int8), 0])
+        number_start, number_stop = np.flatnonzero(edge == 1), np.flatnonzero(edge == -1)
     values = None
     if len(number_start) == int(ntok.sum()):
         values = _parse_numbers(vtext, vc, number_start, number_stop)
@@ -248,7 +256,6 @@ def scan_lines(lines: Sequence[str], axes: Sequence[str]) -> LineScan:
     numbers = np.stack((number_start[words], number_stop[words]), axis=2) - vstart[:, None, None]
     lead = number_start[words] + (vc[number_start[words]] == _SIGN)
     leadless = vc[lead] == _DOT
-    canonical = ~loose[valid]
     if not ok.all():
         where = np.flatnonzero(valid)
         valid[where[~ok]] = False

@@ -484,7 +484,8 @@ class ProgramWriter:
         if same[a:b].all():
             self._write("".join(raws))
         else:
-            self._write(_render_run(raws, run.numbers[a:b], [f[a:b] for f in fields], same[a:b]))
+            self._write(_render_run(raws, run.numbers[a:b], [f[a:b] for f in fields], same[a:b],
+                                    self.axes if run.canonical[a:b].all() else None))
         self.lines_written += b - a
         j = b - 1
         if same[j]:
@@ -1166,11 +1167,14 @@ def _render_run(
     numbers: np.ndarray,
     fields: list[np.ndarray],
     same: np.ndarray,
+    canonical_axes: Sequence[str] | None = None,
 ) -> str:
     """Run lines with their axis numbers (``numbers``: offsets, (m, n, 2)) replaced by fields.
 
     Lines marked ``same`` are kept as they are. Everything is laid out as one NUL-padded byte
-    matrix (the text around the numbers, the fields) and the padding deleted.
+    matrix (the text around the numbers, the fields) and the padding deleted. With
+    ``canonical_axes`` (every line single-spaced, these axes in order), the text between two
+    numbers is known to be ``" Y"`` and is not gathered from the lines.
     """
     text = np.frombuffer("".join(raws).encode("ascii"), dtype=np.uint8)
     lens = np.fromiter(map(len, raws), dtype=np.int64, count=len(raws))
@@ -1187,7 +1191,11 @@ def _render_run(
     previous = np.zeros(len(raws), dtype=np.int64)  # end of the last number, in the line
     for j, field in enumerate(fields):
         lo, hi = numbers[:, j, 0], numbers[:, j, 1]
-        parts.append(gather(starts + previous, lo - previous))
+        if canonical_axes is not None and j:
+            between = np.frombuffer(f" {canonical_axes[j]}".encode("ascii"), dtype=np.uint8)
+            parts.append(np.broadcast_to(between, (len(raws), 2)))
+        else:
+            parts.append(gather(starts + previous, lo - previous))
         if same.any():
             own = gather(starts + lo, hi - lo)
             area = np.zeros((len(raws), max(field.shape[1], own.shape[1])), dtype=np.uint8)
