@@ -5,6 +5,7 @@ mean and write exactly what the per-line path (``blocks()``, ``motion()``) gives
 from __future__ import annotations
 
 import io
+import itertools
 import math
 import random
 import re
@@ -144,7 +145,13 @@ def _simple_line(
     """A simple direct motion line (what a run is made of), with its line ending, its numbers
     taken from ``pool``; single-spaced (canonical) two times in three, else packed or spaced
     (blanks between words, between a letter and its number, at the start and the end)."""
-    items = [[a + rng.choice(pool) for a in axes]]
+    axis_words = [a + rng.choice(pool) for a in axes]
+    shape = rng.randrange(8)
+    if shape == 0:  # modal CAM output: only some axes
+        axis_words = [w for w in axis_words if rng.randrange(2)] or axis_words[:1]
+    elif shape == 1:  # any order
+        rng.shuffle(axis_words)
+    items = [axis_words]
     if rng.randrange(3) == 0:
         items.append([rng.choice(G_WORDS)])
     if rng.randrange(4) == 0:
@@ -258,7 +265,7 @@ def test_batches_scanned_in_worker_processes() -> None:
         assert_same_reading(text.replace("F-1", "F1"), BC, 97, executor=executor)
         assert_same_reading(text, BC, 50, executor=executor)  # an error after the runs
         runs, _ = assert_same_reading(text.replace("F-1", "F1"), BC, 1000, executor=executor)
-    assert runs >= 8
+    assert runs >= 7  # "X1 Y2" (axes omitted) joins the bursts around it into one run
 
 
 def test_line_runs_off_gives_blocks_only() -> None:
@@ -500,9 +507,11 @@ SCAN_CASES = [
     ("X1-2 Y2 Z3 B4 C5\n", False),
     ("X 1 Y 2 Z 3 B 4 C 5 \n", True),
     ("   \n", False),
-    ("X1 Y2 Z3 B4\n", False),
-    ("Y2 X1 Z3 B4 C5\n", False),
-    ("X1 Y2 Z3 F1 B4 C5\n", False),  # axes not contiguous
+    ("X1 Y2 Z3 B4\n", True),  # omitted axes keep their values
+    ("Y2 X1 Z3 B4 C5\n", True),  # any order
+    ("X1 Y2 Z3 F1 B4 C5\n", True),  # axes not contiguous
+    ("Z-.5 G0\n", True),
+    ("G1 F100\n", False),  # no axis: not a motion line
     ("X1 Y2 Z3 B4 C5 N10\n", False),
     ("G2 X1 Y2 Z3 B4 C5 I1 J0\n", False),
     ("G0.5 X1 Y2 Z3 B4 C5\n", False),
@@ -534,14 +543,22 @@ def test_scan_lines_valid_mask_values_and_spans() -> None:
     assert scan.numbers.shape == (len(valid_lines), 5, 2)
     for row, line in enumerate(valid_lines):
         words = list(_WORD.finditer(line))
-        axis_words = [m for m in words if m.group(1) in BC]
-        expected = [float(m.group(2)) for m in axis_words]
+        by_axis = {m.group(1): m for m in words if m.group(1) in BC}
+        expected = [float(by_axis[a].group(2)) if a in by_axis else math.nan for a in BC]
         assert [repr(v) for v in scan.ends[row].tolist()] == [repr(v) for v in expected]
         spans = [list(pair) for pair in scan.numbers[row].tolist()]
-        assert spans == [[m.start(2), m.end(2)] for m in axis_words], line
+        assert spans == [
+            [by_axis[a].start(2), by_axis[a].end(2)] if a in by_axis else [-1, -1] for a in BC
+        ], line
         assert scan.leadless[row].tolist() == [
-            m.group(2).lstrip("+-").startswith(".") for m in axis_words
+            a in by_axis and by_axis[a].group(2).lstrip("+-").startswith(".") for a in BC
         ]
+        assert scan.present[row].tolist() == [a in by_axis for a in BC]
+        letters = "".join(m.group(1) for m in words)
+        assert bool(scan.direct[row]) == ("".join(BC) in letters)  # every axis, in a row
+        assert bool(scan.packed[row]) == (
+            len(words) >= 2 and all(a.end() == b.start() for a, b in itertools.pairwise(words))
+        ), line
         body = line.rstrip("\r\n")
         canonical = body == " ".join(m.group(0) for m in words) and " " not in "".join(
             m.group(0) for m in words
@@ -591,12 +608,12 @@ def test_scan_lines_parses_like_float(lines: list[str]) -> None:
     scan = _scan(lines)
     assert scan.valid.all()
     for row, line in enumerate(lines):
-        axis_words = [m for m in _WORD.finditer(line) if m.group(1) in BC]
+        by_axis = {m.group(1): m for m in _WORD.finditer(line) if m.group(1) in BC}
         assert [repr(v) for v in scan.ends[row].tolist()] == [
-            repr(float(m.group(2))) for m in axis_words
+            repr(float(by_axis[a].group(2))) if a in by_axis else "nan" for a in BC
         ]
-        numbers = [line[a:b] for a, b in scan.numbers[row].tolist()]
-        assert numbers == [m.group(2) for m in axis_words]
+        numbers = [line[a:b] if a >= 0 else None for a, b in scan.numbers[row].tolist()]
+        assert numbers == [by_axis[a].group(2) if a in by_axis else None for a in BC]
 
 
 # ---------------------------------------------------------------------------- 3. writer

@@ -70,7 +70,7 @@ from machtool.gcode.block import Block, BlockKind
 from machtool.gcode.dialects import Dialect, guess_dialect
 from machtool.gcode.lexer import lex_line
 from machtool.gcode.modal import FeedMode, ModalState, Motion, Plane
-from machtool.gcode.runs import MIN_RUN, LineRun, LineScan, direct_plan, scan_lines
+from machtool.gcode.runs import MIN_RUN, LineRun, LineScan, scan_lines, word_plan
 
 __all__ = ["ROTARY_LETTERS", "ProgramReader", "ReaderOptions"]
 
@@ -484,7 +484,15 @@ class ProgramReader:
     def _run(self, group: list[str], n: int, a: int, b: int, scan: LineScan, r: int) -> LineRun:
         """The LineRun of lines ``a:b`` of a group (their scan rows start at ``r``)."""
         k = b - a
+        present = scan.present[r : r + k]
         ends = scan.ends[r : r + k]
+        if not present.all():  # omitted axes keep their last value
+            index = np.arange(k)[:, None]
+            last = np.maximum.accumulate(np.where(present, index, -1), axis=0)
+            ends = np.where(
+                last >= 0, np.take_along_axis(ends, np.maximum(last, 0), axis=0),
+                np.asarray(self._pos, dtype=float)[None, :],
+            )  # fmt: skip
         mword = scan.mword[r : r + k]
         fvalue = scan.fvalue[r : r + k]
         index = np.arange(k)
@@ -498,6 +506,7 @@ class ProgramReader:
             first_line=n + a + 1, raws=group[a:b], start=self._pos, ends=ends, motion=motion,
             mword=mword, feed=feed, numbers=scan.numbers[r : r + k],
             canonical=scan.canonical[r : r + k], leadless=scan.leadless[r : r + k],
+            present=present, packed=scan.packed[r : r + k], direct=scan.direct[r : r + k],
             state=self._snap, shape_of=self._shape, dialect=self._dialect,
         )  # fmt: skip
         self._pos = tuple(ends[-1].tolist())
@@ -517,7 +526,7 @@ class ProgramReader:
             len(letters) == len(key)
             and letters <= self._fast_letters
             and "N" not in key[1:]
-            and (len(self._shapes) < 10_000 or direct_plan(key, self.axes) is not None)
+            and (len(self._shapes) < 10_000 or word_plan(key, self.axes) is not None)
         ):
             pairs = tuple((k, self._ax_index[c]) for k, c in enumerate(key) if c in self._ax_index)
             nax = len(self.axes)

@@ -42,7 +42,7 @@ from machtool.gcode.dialects import Dialect
 from machtool.gcode.lexer import lex_line
 from machtool.gcode.modal import ModalState, Motion
 
-__all__ = ["LineRun", "LineScan", "direct_plan", "scan_lines"]
+__all__ = ["LineRun", "LineScan", "scan_lines", "word_plan"]
 
 #: Runs shorter than this are read line by line (a run's fixed cost is tens of microseconds).
 MIN_RUN = 32
@@ -107,6 +107,10 @@ class LineScan:
         canonical: Whether the line is canonical (single spaces between words only), (V,).
         leadless: Whether an axis number is written without a digit before its point
             (``.5``, ``-.5``), (V, n).
+        present: Whether the line has a word for each axis, (V, n); omitted axes have NaN in
+            ``ends`` and -1 in ``numbers``.
+        packed: Whether the line has two or more words and no blank between words, (V,).
+        direct: Whether the axis words are every axis, contiguous and in machine order, (V,).
     """
 
     valid: np.ndarray
@@ -116,14 +120,17 @@ class LineScan:
     numbers: np.ndarray
     canonical: np.ndarray
     leadless: np.ndarray
+    present: np.ndarray
+    packed: np.ndarray
+    direct: np.ndarray
 
 
 @functools.lru_cache(maxsize=4096)
-def direct_plan(key: str, axes: tuple[str, ...]) -> tuple[int, int, int] | None:
-    """Word indices (first axis, F, G; -1 if absent) of a direct shape, else None.
+def word_plan(key: str, axes: tuple[str, ...]) -> tuple[tuple[int, ...], int, int] | None:
+    """Word indices of a fast shape's axis words (machine order, -1 if omitted), F and G.
 
-    Direct (as ``reader.Shape.direct``): distinct letters among the axes, F, G and N, N only
-    first, and every axis once, contiguous and in machine order.
+    A fast shape (as ``reader.Shape``): distinct letters among the axes, F, G and N, N only
+    first, at least one axis. None for any other key.
 
     Args:
         key: The word letters of a line, e.g. ``"NGXYZBCF"``.
@@ -132,10 +139,10 @@ def direct_plan(key: str, axes: tuple[str, ...]) -> tuple[int, int, int] | None:
     letters = set(key)
     if len(letters) != len(key) or not letters <= set("FGN").union(axes) or "N" in key[1:]:
         return None
-    first = key.find(axes[0])
-    if first < 0 or key[first : first + len(axes)] != "".join(axes):
+    words = tuple(key.find(a) for a in axes)
+    if max(words) < 0:
         return None
-    return first, key.find("F"), key.find("G")
+    return words, key.find("F"), key.find("G")
 
 
 def scan_lines(lines: Sequence[str], axes: Sequence[str]) -> LineScan:
@@ -203,19 +210,20 @@ def scan_lines(lines: Sequence[str], axes: Sequence[str]) -> LineScan:
         ).encode("ascii")
     keys = raw.translate(None, _NOT_LETTER_OR_LF).decode("ascii").split("\n")[:k]
     plans: dict[str, int] = {}
-    table_rows: list[tuple[int, int, int, int]] = []
+    table_rows: list[tuple[int, ...]] = []
     for key in set(keys):
-        plan = direct_plan(key, axes)
+        plan = word_plan(key, axes)
         if plan is None:
             plans[key] = -1
         else:
             plans[key] = len(table_rows)
-            table_rows.append((*plan, len(key)))
+            table_rows.append((*plan[0], plan[1], plan[2], len(key)))
     kid = np.fromiter(map(plans.__getitem__, keys), dtype=np.int64, count=k)
     valid &= kid >= 0
     if not valid.any():
         return _empty(k, n)
-    first, f_index, g_index, ntok = np.array(table_rows, dtype=np.int64)[kid[valid]].T
+    table = np.array(table_rows, dtype=np.int64)[kid[valid]]
+    axis_word, (f_index, g_index, ntok) = table[:, :n], table[:, n:].T
     vtext = "".join(compress(lines, valid)).encode("ascii")
     tstart = np.cumsum(ntok) - ntok
     vc = c if valid.all() else np.frombuffer(
@@ -244,7 +252,10 @@ def scan_lines(lines: Sequence[str], axes: Sequence[str]) -> LineScan:
         # Numbers with two points or no digit (fromstring stops or splits there): drop their
         # lines and scan again.
         return _rescan(lines, axes, c, cum, valid)
-    ends = values[(tstart + first)[:, None] + np.arange(n)]
+    present = axis_word >= 0
+    direct = present.all(axis=1) & np.all(axis_word == axis_word[:, :1] + np.arange(n), axis=1)
+    words = tstart[:, None] + np.maximum(axis_word, 0)  # word index of each axis word
+    ends = np.where(present, values[words], np.nan)
     has_g = g_index >= 0
     gv = np.where(has_g, values[tstart + np.maximum(g_index, 0)], -1.0)
     has_f = f_index >= 0
@@ -252,17 +263,30 @@ def scan_lines(lines: Sequence[str], axes: Sequence[str]) -> LineScan:
     ok = (~has_g | (gv == 0.0) | (gv == 1.0)) & (~has_f | (fv >= 0.0))
     if not np.all(np.isfinite(values)):
         ok &= np.logical_and.reduceat(np.isfinite(values), tstart)
-    words = (tstart + first)[:, None] + np.arange(n)  # word index of each axis word
     numbers = np.stack((number_start[words], number_stop[words]), axis=2) - vstart[:, None, None]
+    numbers[~present] = -1
     lead = number_start[words] + (vc[number_start[words]] == _SIGN)
-    leadless = vc[lead] == _DOT
+    leadless = (vc[lead] == _DOT) & present
+    packed = np.zeros(len(ntok), dtype=bool)
+    if not canonical.all():
+        # Packed: two or more words and no blank run between a number and the next letter.
+        blank = vc == _SPACE
+        edge = np.diff(np.r_[0, blank.view(np.int8), 0])
+        run_start, run_stop = np.flatnonzero(edge == 1), np.flatnonzero(edge == -1)
+        before = vc[np.maximum(run_start - 1, 0)]
+        after = vc[np.minimum(run_stop, len(vc) - 1)]
+        between = ((before == _DIGIT) | (before == _DOT)) & (after == _LETTER) & (run_start > 0)
+        packed = ntok >= 2
+        packed[np.searchsorted(vstart + vlens, run_start[between], side="right")] = False
     if not ok.all():
         where = np.flatnonzero(valid)
         valid[where[~ok]] = False
         ends, gv, fv, numbers = ends[ok], gv[ok], fv[ok], numbers[ok]
-        canonical, leadless = canonical[ok], leadless[ok]
+        canonical, leadless, present, packed = canonical[ok], leadless[ok], present[ok], packed[ok]
+        direct = direct[ok]
     return LineScan(valid=valid, ends=ends, mword=gv.astype(np.int8), fvalue=fv,
-                    numbers=numbers, canonical=canonical, leadless=leadless)
+                    numbers=numbers, canonical=canonical, leadless=leadless, present=present,
+                    packed=packed, direct=direct)
 
 
 _POW10 = 10.0 ** np.arange(23)
@@ -340,7 +364,7 @@ def _rescan(
     out = np.zeros(len(lines), dtype=bool)
     out[np.flatnonzero(keep)[sub.valid]] = True
     return LineScan(out, sub.ends, sub.mword, sub.fvalue, sub.numbers, sub.canonical,
-                    sub.leadless)
+                    sub.leadless, sub.present, sub.packed, sub.direct)
 
 
 def _empty(k: int, n: int) -> LineScan:
@@ -352,6 +376,9 @@ def _empty(k: int, n: int) -> LineScan:
         numbers=np.empty((0, n, 2), dtype=np.int64),
         canonical=np.empty(0, dtype=bool),
         leadless=np.empty((0, n), dtype=bool),
+        present=np.empty((0, n), dtype=bool),
+        packed=np.empty(0, dtype=bool),
+        direct=np.empty(0, dtype=bool),
     )
 
 
@@ -370,6 +397,9 @@ class LineRun:
         numbers: Character offsets (start, stop) of each axis word's number, (k, n, 2).
         canonical: Single spaces between words only (the reader's fast path), (k,).
         leadless: Axis numbers written without a digit before the point, (k, n).
+        present: Which axes each line writes (the others keep their value), (k, n).
+        packed: Lines of two or more words with no blank between words, (k,).
+        direct: Lines whose axis words are every axis, contiguous, in machine order, (k,).
         state: The modal settings in effect (one snapshot for the whole run).
         shape_of: The reader's shape function (for :meth:`block`).
         dialect: The reader's dialect (for :meth:`block` of non-canonical lines).
@@ -385,6 +415,9 @@ class LineRun:
     numbers: np.ndarray
     canonical: np.ndarray
     leadless: np.ndarray
+    present: np.ndarray
+    packed: np.ndarray
+    direct: np.ndarray
     state: ModalState
     shape_of: Callable[[str], object]
     dialect: Dialect

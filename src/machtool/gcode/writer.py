@@ -387,11 +387,14 @@ class ProgramWriter:
         """Write a :class:`~machtool.gcode.runs.LineRun` through new points, as arrays.
 
         The output is what :meth:`motion` writes for each line's Block
-        (:meth:`~machtool.gcode.runs.LineRun.block`): lines with one point whose values all
-        equal the source's, or all differ from it by at least one unit of the last decimal, are
-        formatted with numpy (fixed-point digits, :func:`_fixed_fields`); every other line
-        (inserted points, values near the source's, near ``-0`` or within rounding error of a
-        decimal tie, a writer state the hot path does not cover) is handed to :meth:`motion`.
+        (:meth:`~machtool.gcode.runs.LineRun.block`), with numpy (fixed-point digits,
+        :func:`fixed_digits`) for lines with one point whose written values all change by at
+        least one unit of the last decimal, or all stay (canonical lines of every axis in
+        order as the hot path does; other lines as the general path does: per-axis
+        thresholds, no leading zero where the source had none, omitted axes appended when
+        their written text changes). Every other line (inserted points, values near the
+        source's, near ``-0`` or within rounding error of a decimal tie, a writer state the
+        array path does not cover) is handed to :meth:`motion`.
 
         Args:
             run: The run read from the source.
@@ -424,21 +427,27 @@ class ProgramWriter:
         if feeds is not None:
             single &= np.isnan(feeds[bounds[1:] - 1] if bounds is not None else feeds)
         ends = run.ends
-        same = np.all(last == ends, axis=1)
-        # Lines the array path writes: one point, all values equal or all at least one unit
-        # of the last decimal away (canonical lines: the hot path's test; others: the general
-        # path's, per axis, and no ".5" style number that would lose its leading zero),
-        # finite, none formatted as "-0.0...".
+        present = run.present
+        hot = run.canonical & run.direct  # the hot path's lines; the others: general path
         delta = np.abs(last - ends)
+        same = np.all(last == ends, axis=1)
+        same_words = np.all((last == ends) | ~present, axis=1)
         moved = np.where(
-            run.canonical,
+            hot,
             np.min(delta, axis=1) >= self._near_run,
-            np.all(delta >= self._near_axes, axis=1)
+            np.all((delta >= self._near_axes) | ~present, axis=1)
             & ~np.any(run.leadless & (np.abs(last) < 1.0), axis=1),
         )
-        ok = single & (same | moved)
+        ok = single & (same | moved | (~hot & same_words))
         ok &= np.all(np.isfinite(last), axis=1)
-        ok &= ~np.any(np.signbit(last) & (last > -0.1 - 1e-6), axis=1)
+        # Negative values near zero: the hot path hands "-0.0..." texts to the general path;
+        # the general path writes "-0.0000" as "0.0000".
+        negative = np.signbit(last)
+        near_zero = np.where(
+            hot[:, None], last > -0.1 - 1e-6,
+            np.abs(last) < 10.0 ** -np.asarray(self._dec_mm, dtype=float) * (0.5 + 1e-6),
+        )
+        ok &= ~np.any(negative & near_zero, axis=1)
         if (
             self._strip
             or min(self._dec_mm) == 0  # "%.0f" has no point: the general path writes "3.0"
@@ -448,27 +457,91 @@ class ProgramWriter:
         ):
             ok[:] = False
         fields: tuple[np.ndarray, ...] = ()
+        unsafe = np.zeros(k, dtype=bool)
         if ok.any():
             if digits is None or digits.decimals != self._dec_mm:
                 line_digits = fixed_digits(np.where(ok[:, None], last, 0.0), self._dec_mm)
             else:
                 line_digits = digits.take(None if bounds is None else bounds[1:] - 1)
-            ok &= ~line_digits.unsafe | same
+            unsafe = line_digits.unsafe
+            ok &= ~unsafe | same
             fields = line_digits.fields
-        fallback = np.flatnonzero(~ok).tolist()
+        rewrite = moved & ~same  # present words get new text (else they keep their own)
+        omitted = not present.all()
+        window = 256 if omitted else k
         i = 0
-        for stop in [*fallback, k]:
-            while i < stop and not (
+        while i < k:
+            if not ok[i] or not (
                 self._hot_ok and (self._out_motion is None or run.mword[i] >= 0)
             ):
                 self._run_line(run, i, points, bounds, feeds, inserted)
                 i += 1
-            if i < stop:
-                self._write_run_lines(run, i, stop, last, same, fields)
-                i = stop
-            if stop < k:
-                self._run_line(run, stop, points, bounds, feeds, inserted)
-                i = stop + 1
+                continue
+            stop = min(k, i + window)
+            appended = None
+            good = ok[i:stop]
+            if omitted:
+                appended, clear = self._appended_words(run, i, stop, last, fields, rewrite)
+                good = good & clear & ~(appended.any(axis=1) & unsafe[i:stop])
+            bad = np.flatnonzero(~good)
+            stop = i + int(bad[0]) if len(bad) else stop
+            if stop == i:
+                self._run_line(run, i, points, bounds, feeds, inserted)
+                i += 1
+                continue
+            self._write_run_lines(run, i, stop, last, same | ~rewrite, fields,
+                                  None if appended is None else appended[: stop - i])
+            i = stop
+
+    def _appended_words(
+        self,
+        run: LineRun,
+        a: int,
+        b: int,
+        last: np.ndarray,
+        fields: tuple[np.ndarray, ...],
+        rewrite: np.ndarray,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Omitted axes the general path appends on lines a:b, and the lines it can decide.
+
+        The general path appends an omitted axis when its value differs from the written
+        position by more than 1e-9 and its text from the written text. By induction the
+        written text before a line is the text of the previous line's value, so the second
+        test compares rows of digits; a line where the two tests disagree is left out.
+
+        Returns:
+            ``(appended (b - a, n), clear (b - a,))``.
+        """
+        m = b - a
+        n = self._nax
+        present = run.present[a:b]
+        v = last[a:b]
+        start = self._pos
+        if not self._pos_rounded:
+            start = [float(spec % x) for spec, x in zip(self._spec_mm, start, strict=True)]
+        start_text = [spec % x for spec, x in zip(self._spec_mm, start, strict=True)]
+        differs = np.zeros((m, n), dtype=bool)
+        rounded = np.empty((m, n))
+        for j, field in enumerate(fields):
+            rows = field[a:b]
+            differs[1:, j] = np.any(rows[1:] != rows[:-1], axis=1)
+            first = rows[0].tobytes().replace(b"\0", b"").decode("ascii")
+            differs[0, j] = first != start_text[j]
+            scale = 10.0 ** self._dec_mm[j]
+            rounded[:, j] = np.copysign(np.rint(np.abs(v[:, j]) * scale) / scale, v[:, j])
+        appended = ~present & differs
+        # Written position after each line: the source value of kept words, the rounded value
+        # of rewritten or appended words, else carried over.
+        kept = present & ~rewrite[a:b, None]
+        value = np.where(kept, run.ends[a:b], rounded)
+        written = present | appended
+        index = np.where(written, np.arange(m)[:, None], -1)
+        carry = np.maximum.accumulate(index, axis=0)
+        after = np.where(carry >= 0, np.take_along_axis(value, np.maximum(carry, 0), axis=0),
+                         np.asarray(start, dtype=float)[None, :])
+        before = np.vstack((np.asarray(start, dtype=float)[None, :], after[:-1]))
+        ambiguous = ~present & differs & (np.abs(v - before) <= _SAME)
+        return appended, ~np.any(ambiguous, axis=1)
 
     def _write_run_lines(
         self,
@@ -476,19 +549,27 @@ class ProgramWriter:
         a: int,
         b: int,
         last: np.ndarray,
-        same: np.ndarray,
+        keep: np.ndarray,
         fields: tuple[np.ndarray, ...],
+        appended: np.ndarray | None,
     ) -> None:
-        """Lines a:b of a run through the array path."""
+        """Lines a:b of a run through the array path (``keep``: lines whose words stay)."""
         raws = run.raws[a:b]
-        if same[a:b].all():
+        adds = appended is not None and appended.any()
+        if keep[a:b].all() and not adds:
             self._write("".join(raws))
         else:
-            self._write(_render_run(raws, run.numbers[a:b], [f[a:b] for f in fields], same[a:b],
-                                    self.axes if run.canonical[a:b].all() else None))
+            direct = run.direct[a:b].all() and run.canonical[a:b].all()
+            self._write(_render_run(
+                raws, run.numbers[a:b], [f[a:b] for f in fields], keep[a:b],
+                self.axes, direct, appended if adds else None, run.packed[a:b],
+            ))  # fmt: skip
         self.lines_written += b - a
         j = b - 1
-        if same[j]:
+        if appended is not None:  # general lines: the written position, word by word
+            self._pos = tuple(self._run_after_line(run, a, b, last, keep, appended).tolist())
+            self._pos_rounded = True
+        elif keep[j]:
             self._pos = tuple(run.ends[j].tolist())
             self._pos_rounded = True
         else:
@@ -497,9 +578,33 @@ class ProgramWriter:
         self._out_motion = None
         feed = float(run.feed[j])
         self._src_f = None if feed != feed else feed
-        general = np.flatnonzero(~run.canonical[a:b])
+        general = np.flatnonzero(~(run.canonical[a:b] & run.direct[a:b]))
         if len(general):  # the general path keeps the line ending it last wrote
             self._ending = "\r\n" if raws[general[-1]].endswith("\r\n") else "\n"
+
+    def _run_after_line(
+        self, run: LineRun, a: int, b: int, last: np.ndarray, keep: np.ndarray,
+        appended: np.ndarray,
+    ) -> np.ndarray:
+        """The written position after lines a:b (see :meth:`_appended_words`): per axis, the
+        source value of a kept word, or the rounded value of a rewritten or appended one, of
+        the last line that wrote it; else the position before."""
+        present = run.present[a:b]
+        written = present | appended
+        out = np.asarray(self._pos if self._pos_rounded else [
+            float(spec % x) for spec, x in zip(self._spec_mm, self._pos, strict=True)
+        ], dtype=float)
+        for j, d in enumerate(self._dec_mm):
+            at = np.flatnonzero(written[:, j])
+            if len(at):
+                line = at[-1]
+                if present[line, j] and keep[a + line]:
+                    out[j] = run.ends[a + line, j]
+                else:
+                    scale = 10.0**d
+                    x = last[a + line, j]
+                    out[j] = math.copysign(np.rint(abs(x) * scale) / scale, x)
+        return out
 
     def _run_line(
         self,
@@ -1166,19 +1271,25 @@ def _render_run(
     raws: list[str],
     numbers: np.ndarray,
     fields: list[np.ndarray],
-    same: np.ndarray,
-    canonical_axes: Sequence[str] | None = None,
+    keep: np.ndarray,
+    axes: Sequence[str],
+    direct: bool = False,
+    appended: np.ndarray | None = None,
+    packed: np.ndarray | None = None,
 ) -> str:
-    """Run lines with their axis numbers (``numbers``: offsets, (m, n, 2)) replaced by fields.
+    """Run lines with their axis numbers (``numbers``: offsets, (m, n, 2), -1 where omitted)
+    replaced by fields, and appended axis words.
 
-    Lines marked ``same`` are kept as they are. Everything is laid out as one NUL-padded byte
-    matrix (the text around the numbers, the fields) and the padding deleted. With
-    ``canonical_axes`` (every line single-spaced, these axes in order), the text between two
-    numbers is known to be ``" Y"`` and is not gathered from the lines.
+    Lines marked ``keep`` keep their numbers. ``appended`` (m, n) adds ``" X<field>"`` (no
+    blank on ``packed`` lines) after the line's last axis word, in machine order, as the
+    writer's general path does. Everything is laid out as one NUL-padded byte matrix and the
+    padding deleted. With ``direct`` (single-spaced lines of every axis in order), the text
+    between two numbers is known to be ``" Y"`` and is not gathered from the lines.
     """
     text = np.frombuffer("".join(raws).encode("ascii"), dtype=np.uint8)
     lens = np.fromiter(map(len, raws), dtype=np.int64, count=len(raws))
     starts = np.cumsum(lens) - lens
+    m = len(raws)
 
     def gather(offset: np.ndarray, count: np.ndarray) -> np.ndarray:
         width = int(count.max()) if len(count) else 0
@@ -1187,24 +1298,59 @@ def _render_run(
         out[j >= count[:, None]] = 0
         return out
 
+    def choose(field: np.ndarray, own: np.ndarray) -> np.ndarray:
+        if not keep.any():
+            return field
+        area = np.zeros((m, max(field.shape[1], own.shape[1])), dtype=np.uint8)
+        area[:, : field.shape[1]] = field
+        area[keep] = 0
+        area[keep, : own.shape[1]] = own[keep]
+        return area
+
     parts: list[np.ndarray] = []
-    previous = np.zeros(len(raws), dtype=np.int64)  # end of the last number, in the line
-    for j, field in enumerate(fields):
-        lo, hi = numbers[:, j, 0], numbers[:, j, 1]
-        if canonical_axes is not None and j:
-            between = np.frombuffer(f" {canonical_axes[j]}".encode("ascii"), dtype=np.uint8)
-            parts.append(np.broadcast_to(between, (len(raws), 2)))
-        else:
+    if direct and appended is None:
+        previous = np.zeros(m, dtype=np.int64)
+        for j, field in enumerate(fields):
+            lo, hi = numbers[:, j, 0], numbers[:, j, 1]
+            if j:
+                between = np.frombuffer(f" {axes[j]}".encode("ascii"), dtype=np.uint8)
+                parts.append(np.broadcast_to(between, (m, 2)))
+            else:
+                parts.append(gather(starts + previous, lo - previous))
+            parts.append(choose(field, gather(starts + lo, hi - lo)))
+            previous = hi
+        parts.append(gather(starts + previous, lens - previous))
+    else:
+        lo_all, hi_all = numbers[:, :, 0], numbers[:, :, 1]
+        present = lo_all >= 0
+        order = np.argsort(np.where(present, lo_all, np.iinfo(np.int64).max), axis=1,
+                           kind="stable")
+        texts = [choose(field, gather(starts + np.maximum(lo_all[:, j], 0),
+                                      np.maximum(hi_all[:, j] - lo_all[:, j], 0)))
+                 for j, field in enumerate(fields)]
+        width = max(t.shape[1] for t in texts)
+        stack = np.zeros((m, len(texts), width), dtype=np.uint8)
+        for j, t in enumerate(texts):
+            stack[:, j, : t.shape[1]] = t
+        rows = np.arange(m)
+        previous = np.zeros(m, dtype=np.int64)
+        for slot in range(len(texts)):
+            j = order[:, slot]
+            here = present[rows, j]
+            lo = np.where(here, lo_all[rows, j], previous)
             parts.append(gather(starts + previous, lo - previous))
-        if same.any():
-            own = gather(starts + lo, hi - lo)
-            area = np.zeros((len(raws), max(field.shape[1], own.shape[1])), dtype=np.uint8)
-            area[:, : field.shape[1]] = field
-            area[same] = 0
-            area[same, : own.shape[1]] = own[same]
-            field = area
-        parts.append(field)
-        previous = hi
-    parts.append(gather(starts + previous, lens - previous))
+            word = stack[rows, j]
+            word[~here] = 0
+            parts.append(word)
+            previous = np.where(here, hi_all[rows, j], previous)
+        if appended is not None:
+            blank = np.where(packed, 0, 32).astype(np.uint8)[:, None]
+            for j, field in enumerate(fields):
+                if appended[:, j].any():
+                    letter = np.full((m, 1), ord(axes[j]), dtype=np.uint8)
+                    word = np.concatenate((blank, letter, field), axis=1)
+                    word[~appended[:, j]] = 0
+                    parts.append(word)
+        parts.append(gather(starts + previous, lens - previous))
     matrix = np.concatenate(parts, axis=1)
     return matrix.tobytes().translate(None, b"\0").decode("ascii")
