@@ -540,30 +540,30 @@ def test_scan_lines_valid_mask_values_and_spans() -> None:
     assert scan.valid.tolist() == [v for _, v in SCAN_CASES]
     valid_lines = [line for line, v in SCAN_CASES if v]
     assert scan.ends.shape == (len(valid_lines), 5)
-    assert scan.numbers.shape == (len(valid_lines), 5, 2)
+    assert scan.words.numbers.shape == (len(valid_lines), 5, 2)
     for row, line in enumerate(valid_lines):
         words = list(_WORD.finditer(line))
         by_axis = {m.group(1): m for m in words if m.group(1) in BC}
         expected = [float(by_axis[a].group(2)) if a in by_axis else math.nan for a in BC]
         assert [repr(v) for v in scan.ends[row].tolist()] == [repr(v) for v in expected]
-        spans = [list(pair) for pair in scan.numbers[row].tolist()]
+        spans = [list(pair) for pair in scan.words.numbers[row].tolist()]
         assert spans == [
             [by_axis[a].start(2), by_axis[a].end(2)] if a in by_axis else [-1, -1] for a in BC
         ], line
-        assert scan.leadless[row].tolist() == [
+        assert scan.words.leadless[row].tolist() == [
             a in by_axis and by_axis[a].group(2).lstrip("+-").startswith(".") for a in BC
         ]
-        assert scan.present[row].tolist() == [a in by_axis for a in BC]
+        assert scan.words.present[row].tolist() == [a in by_axis for a in BC]
         letters = "".join(m.group(1) for m in words)
-        assert bool(scan.direct[row]) == ("".join(BC) in letters)  # every axis, in a row
-        assert bool(scan.packed[row]) == (
+        assert bool(scan.words.direct[row]) == ("".join(BC) in letters)  # every axis, in a row
+        assert bool(scan.words.packed[row]) == (
             len(words) >= 2 and all(a.end() == b.start() for a, b in itertools.pairwise(words))
         ), line
         body = line.rstrip("\r\n")
         canonical = body == " ".join(m.group(0) for m in words) and " " not in "".join(
             m.group(0) for m in words
         )
-        assert bool(scan.canonical[row]) == canonical, line
+        assert bool(scan.words.canonical[row]) == canonical, line
         g = [m for m in words if m.group(1) == "G"]
         assert int(scan.mword[row]) == (-1 if not g else int(float(g[0].group(2))))
         f = [m for m in words if m.group(1) == "F"]
@@ -612,7 +612,7 @@ def test_scan_lines_parses_like_float(lines: list[str]) -> None:
         assert [repr(v) for v in scan.ends[row].tolist()] == [
             repr(float(by_axis[a].group(2))) if a in by_axis else "nan" for a in BC
         ]
-        numbers = [line[a:b] if a >= 0 else None for a, b in scan.numbers[row].tolist()]
+        numbers = [line[a:b] if a >= 0 else None for a, b in scan.words.numbers[row].tolist()]
         assert numbers == [by_axis[a].group(2) if a in by_axis else None for a in BC]
 
 

@@ -484,7 +484,8 @@ class ProgramReader:
     def _run(self, group: list[str], n: int, a: int, b: int, scan: LineScan, r: int) -> LineRun:
         """The LineRun of lines ``a:b`` of a group (their scan rows start at ``r``)."""
         k = b - a
-        present = scan.present[r : r + k]
+        words = scan.words.take(slice(r, r + k))
+        present = words.present
         ends = scan.ends[r : r + k]
         if not present.all():  # omitted axes keep their last value
             index = np.arange(k)[:, None]
@@ -504,10 +505,8 @@ class ProgramReader:
         feed = np.where(with_f >= 0, fvalue[np.maximum(with_f, 0)], initial)
         run = LineRun(
             first_line=n + a + 1, raws=group[a:b], start=self._pos, ends=ends, motion=motion,
-            mword=mword, feed=feed, numbers=scan.numbers[r : r + k],
-            canonical=scan.canonical[r : r + k], leadless=scan.leadless[r : r + k],
-            present=present, packed=scan.packed[r : r + k], direct=scan.direct[r : r + k],
-            state=self._snap, shape_of=self._shape, dialect=self._dialect,
+            mword=mword, feed=feed, words=words, state=self._snap, shape_of=self._shape,
+            dialect=self._dialect,
         )  # fmt: skip
         self._pos = tuple(ends[-1].tolist())
         self._motion = int(motion[-1])

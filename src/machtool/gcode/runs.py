@@ -1,9 +1,9 @@
 """Runs of simple motion lines, read and written as arrays (the vectorised text path).
 
-CAM output is mostly lines like ``X12.3456 Y-4.5 Z100. B30.12345 C-170.5``: words of every
-machine axis in machine order, perhaps with a leading N, a G0/G1 and an F. Read one by one, each
-such line costs microseconds of Python (tens when its words are packed or spaced);
-:func:`scan_lines` checks and parses thousands of them at once with numpy, and
+CAM output is mostly lines like ``X12.3456 Y-4.5 Z100. B30.12345 C-170.5``: axis words, perhaps
+with a leading N, a G0/G1 and an F. Read one by one, each such line costs microseconds of Python
+(tens when its words are packed or spaced); :func:`scan_lines` checks and parses thousands of
+them at once with numpy, and
 :class:`~machtool.gcode.ProgramReader` returns consecutive ones as one :class:`LineRun` (arrays
 instead of :class:`~machtool.gcode.Block` objects), which the pipeline compensates and
 :meth:`~machtool.gcode.ProgramWriter.motion_run` writes back as arrays.
@@ -15,13 +15,16 @@ Block, and the writer falls back to it for any line it cannot write as an array)
 - ASCII only; words ``letter [spaces] [sign] digits-with-at-most-one-point`` (at least one
   digit), the letters upper-case machine axes, F, G or N; words packed (``X1.Y2.``) or separated
   by spaces, spaces also at the start and the end; the line ends with ``\n`` or ``\r\n``;
-- the word letters form a *direct* reader shape (see ``reader.Shape``): every machine axis once,
-  contiguous and in machine order, N only first;
+- the word letters form a reader fast shape (see ``reader.Shape``): distinct letters, at least
+  one axis, N only first; omitted axes keep their values (modal), axes may come in any order;
 - G is 0 or 1, F is not negative, every number is finite.
 
 *Canonical* lines (single spaces between words, none elsewhere) are what the reader's per-line
 fast path reads (Blocks with words and a shape plan); the others go through its lexer (Blocks
-with separators), and the writer treats the two kinds as its hot and general paths do.
+with separators). The writer's hot path takes canonical lines of every axis in machine order
+(*direct*); the array writer writes those as the hot path does, and every other line as the
+general path does (per-axis thresholds, leading zeros as in the source, omitted axes appended
+when their written text changes).
 
 Numbers are read as int64 digits over powers of ten, or by ``numpy.fromstring``: both round
 decimal text to the nearest double as ``float`` does.
@@ -32,7 +35,7 @@ from __future__ import annotations
 import functools
 import warnings
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from itertools import compress
 
 import numpy as np
@@ -42,7 +45,7 @@ from machtool.gcode.dialects import Dialect
 from machtool.gcode.lexer import lex_line
 from machtool.gcode.modal import ModalState, Motion
 
-__all__ = ["LineRun", "LineScan", "scan_lines", "word_plan"]
+__all__ = ["LineRun", "LineScan", "LineWords", "scan_lines", "word_plan"]
 
 #: Runs shorter than this are read line by line (a run's fixed cost is tens of microseconds).
 MIN_RUN = 32
@@ -94,35 +97,49 @@ _LETTERS_TO_SPACE = bytes.maketrans(bytes(range(65, 91)), b" " * 26)
 
 
 @dataclass(frozen=True)
-class LineScan:
-    """What :func:`scan_lines` found in a group of lines.
+class LineWords:
+    """Where the axis words of simple lines are and how they are written (for the writer).
 
     Attributes:
-        valid: Which lines are simple direct motion lines, (k,).
-        ends: Axis values of the valid lines, in machine order [as written], (V, n).
-        mword: Motion word of each valid line: -1 none, 0 (G0) or 1 (G1), (V,).
-        fvalue: F word of each valid line, NaN if none, (V,).
         numbers: Character offsets (start, stop) of each axis word's number in its line,
-            machine order, (V, n, 2).
-        canonical: Whether the line is canonical (single spaces between words only), (V,).
-        leadless: Whether an axis number is written without a digit before its point
-            (``.5``, ``-.5``), (V, n).
-        present: Whether the line has a word for each axis, (V, n); omitted axes have NaN in
-            ``ends`` and -1 in ``numbers``.
-        packed: Whether the line has two or more words and no blank between words, (V,).
-        direct: Whether the axis words are every axis, contiguous and in machine order, (V,).
+            machine order, -1 where the axis is omitted, (m, n, 2).
+        canonical: Single spaces between words only (the reader's per-line fast path), (m,).
+        leadless: Axis numbers written without a digit before the point (``.5``), (m, n).
+        present: Which axes each line writes (the others keep their value), (m, n).
+        packed: Two or more words and no blank between words, (m,).
+        direct: Every axis, contiguous and in machine order, (m,).
     """
 
-    valid: np.ndarray
-    ends: np.ndarray
-    mword: np.ndarray
-    fvalue: np.ndarray
     numbers: np.ndarray
     canonical: np.ndarray
     leadless: np.ndarray
     present: np.ndarray
     packed: np.ndarray
     direct: np.ndarray
+
+    def take(self, rows: slice | np.ndarray) -> LineWords:
+        """The rows ``rows`` (a slice or an index or mask array)."""
+        return LineWords(*(getattr(self, f.name)[rows] for f in fields(LineWords)))
+
+
+@dataclass(frozen=True)
+class LineScan:
+    """What :func:`scan_lines` found in a group of lines.
+
+    Attributes:
+        valid: Which lines are simple motion lines, (k,).
+        ends: Axis values of the valid lines, in machine order [as written], NaN where omitted,
+            (V, n).
+        mword: Motion word of each valid line: -1 none, 0 (G0) or 1 (G1), (V,).
+        fvalue: F word of each valid line, NaN if none, (V,).
+        words: Where the valid lines' axis words are, (V, ...).
+    """
+
+    valid: np.ndarray
+    ends: np.ndarray
+    mword: np.ndarray
+    fvalue: np.ndarray
+    words: LineWords
 
 
 @functools.lru_cache(maxsize=4096)
@@ -254,8 +271,8 @@ def scan_lines(lines: Sequence[str], axes: Sequence[str]) -> LineScan:
         return _rescan(lines, axes, c, cum, valid)
     present = axis_word >= 0
     direct = present.all(axis=1) & np.all(axis_word == axis_word[:, :1] + np.arange(n), axis=1)
-    words = tstart[:, None] + np.maximum(axis_word, 0)  # word index of each axis word
-    ends = np.where(present, values[words], np.nan)
+    word = tstart[:, None] + np.maximum(axis_word, 0)  # word index of each axis word
+    ends = np.where(present, values[word], np.nan)
     has_g = g_index >= 0
     gv = np.where(has_g, values[tstart + np.maximum(g_index, 0)], -1.0)
     has_f = f_index >= 0
@@ -263,9 +280,9 @@ def scan_lines(lines: Sequence[str], axes: Sequence[str]) -> LineScan:
     ok = (~has_g | (gv == 0.0) | (gv == 1.0)) & (~has_f | (fv >= 0.0))
     if not np.all(np.isfinite(values)):
         ok &= np.logical_and.reduceat(np.isfinite(values), tstart)
-    numbers = np.stack((number_start[words], number_stop[words]), axis=2) - vstart[:, None, None]
+    numbers = np.stack((number_start[word], number_stop[word]), axis=2) - vstart[:, None, None]
     numbers[~present] = -1
-    lead = number_start[words] + (vc[number_start[words]] == _SIGN)
+    lead = number_start[word] + (vc[number_start[word]] == _SIGN)
     leadless = (vc[lead] == _DOT) & present
     packed = np.zeros(len(ntok), dtype=bool)
     if not canonical.all():
@@ -278,15 +295,12 @@ def scan_lines(lines: Sequence[str], axes: Sequence[str]) -> LineScan:
         between = ((before == _DIGIT) | (before == _DOT)) & (after == _LETTER) & (run_start > 0)
         packed = ntok >= 2
         packed[np.searchsorted(vstart + vlens, run_start[between], side="right")] = False
+    words = LineWords(numbers, canonical, leadless, present, packed, direct)
     if not ok.all():
         where = np.flatnonzero(valid)
         valid[where[~ok]] = False
-        ends, gv, fv, numbers = ends[ok], gv[ok], fv[ok], numbers[ok]
-        canonical, leadless, present, packed = canonical[ok], leadless[ok], present[ok], packed[ok]
-        direct = direct[ok]
-    return LineScan(valid=valid, ends=ends, mword=gv.astype(np.int8), fvalue=fv,
-                    numbers=numbers, canonical=canonical, leadless=leadless, present=present,
-                    packed=packed, direct=direct)
+        ends, gv, fv, words = ends[ok], gv[ok], fv[ok], words.take(ok)
+    return LineScan(valid=valid, ends=ends, mword=gv.astype(np.int8), fvalue=fv, words=words)
 
 
 _POW10 = 10.0 ** np.arange(23)
@@ -363,8 +377,7 @@ def _rescan(
     sub = scan_lines(list(compress(lines, keep)), axes)
     out = np.zeros(len(lines), dtype=bool)
     out[np.flatnonzero(keep)[sub.valid]] = True
-    return LineScan(out, sub.ends, sub.mword, sub.fvalue, sub.numbers, sub.canonical,
-                    sub.leadless, sub.present, sub.packed, sub.direct)
+    return LineScan(out, sub.ends, sub.mword, sub.fvalue, sub.words)
 
 
 def _empty(k: int, n: int) -> LineScan:
@@ -373,12 +386,14 @@ def _empty(k: int, n: int) -> LineScan:
         ends=np.empty((0, n)),
         mword=np.empty(0, dtype=np.int8),
         fvalue=np.empty(0),
-        numbers=np.empty((0, n, 2), dtype=np.int64),
-        canonical=np.empty(0, dtype=bool),
-        leadless=np.empty((0, n), dtype=bool),
-        present=np.empty((0, n), dtype=bool),
-        packed=np.empty(0, dtype=bool),
-        direct=np.empty(0, dtype=bool),
+        words=LineWords(
+            numbers=np.empty((0, n, 2), dtype=np.int64),
+            canonical=np.empty(0, dtype=bool),
+            leadless=np.empty((0, n), dtype=bool),
+            present=np.empty((0, n), dtype=bool),
+            packed=np.empty(0, dtype=bool),
+            direct=np.empty(0, dtype=bool),
+        ),
     )
 
 
@@ -394,12 +409,7 @@ class LineRun:
         motion: Modal motion of each line (0 rapid, 1 linear), (k,).
         mword: Motion word the line states: -1 none, 0 or 1, (k,).
         feed: F in effect per line [mm/min, or as the feed mode says]; NaN if never set, (k,).
-        numbers: Character offsets (start, stop) of each axis word's number, (k, n, 2).
-        canonical: Single spaces between words only (the reader's fast path), (k,).
-        leadless: Axis numbers written without a digit before the point, (k, n).
-        present: Which axes each line writes (the others keep their value), (k, n).
-        packed: Lines of two or more words with no blank between words, (k,).
-        direct: Lines whose axis words are every axis, contiguous, in machine order, (k,).
+        words: Where each line's axis words are and how they are written.
         state: The modal settings in effect (one snapshot for the whole run).
         shape_of: The reader's shape function (for :meth:`block`).
         dialect: The reader's dialect (for :meth:`block` of non-canonical lines).
@@ -412,12 +422,7 @@ class LineRun:
     motion: np.ndarray
     mword: np.ndarray
     feed: np.ndarray
-    numbers: np.ndarray
-    canonical: np.ndarray
-    leadless: np.ndarray
-    present: np.ndarray
-    packed: np.ndarray
-    direct: np.ndarray
+    words: LineWords
     state: ModalState
     shape_of: Callable[[str], object]
     dialect: Dialect
@@ -444,7 +449,7 @@ class LineRun:
         start = self.start if i == 0 else tuple(self.ends[i - 1].tolist())
         feed = float(self.feed[i])
         mword = int(self.mword[i])
-        if self.canonical[i]:
+        if self.words.canonical[i]:
             toks = raw.split()
             segs = None
             plan = self.shape_of("".join(t[0] for t in toks))

@@ -427,8 +427,9 @@ class ProgramWriter:
         if feeds is not None:
             single &= np.isnan(feeds[bounds[1:] - 1] if bounds is not None else feeds)
         ends = run.ends
-        present = run.present
-        hot = run.canonical & run.direct  # the hot path's lines; the others: general path
+        words = run.words
+        present = words.present
+        hot = words.canonical & words.direct  # the hot path's lines; the others: general path
         delta = np.abs(last - ends)
         same = np.all(last == ends, axis=1)
         same_words = np.all((last == ends) | ~present, axis=1)
@@ -436,7 +437,7 @@ class ProgramWriter:
             hot,
             np.min(delta, axis=1) >= self._near_run,
             np.all((delta >= self._near_axes) | ~present, axis=1)
-            & ~np.any(run.leadless & (np.abs(last) < 1.0), axis=1),
+            & ~np.any(run.words.leadless & (np.abs(last) < 1.0), axis=1),
         )
         ok = single & (same | moved | (~hot & same_words))
         ok &= np.all(np.isfinite(last), axis=1)
@@ -514,7 +515,7 @@ class ProgramWriter:
         """
         m = b - a
         n = self._nax
-        present = run.present[a:b]
+        present = run.words.present[a:b]
         v = last[a:b]
         start = self._pos
         if not self._pos_rounded:
@@ -559,10 +560,10 @@ class ProgramWriter:
         if keep[a:b].all() and not adds:
             self._write("".join(raws))
         else:
-            direct = run.direct[a:b].all() and run.canonical[a:b].all()
+            direct = run.words.direct[a:b].all() and run.words.canonical[a:b].all()
             self._write(_render_run(
-                raws, run.numbers[a:b], [f[a:b] for f in fields], keep[a:b],
-                self.axes, direct, appended if adds else None, run.packed[a:b],
+                raws, run.words.numbers[a:b], [f[a:b] for f in fields], keep[a:b],
+                self.axes, direct, appended if adds else None, run.words.packed[a:b],
             ))  # fmt: skip
         self.lines_written += b - a
         j = b - 1
@@ -578,7 +579,7 @@ class ProgramWriter:
         self._out_motion = None
         feed = float(run.feed[j])
         self._src_f = None if feed != feed else feed
-        general = np.flatnonzero(~(run.canonical[a:b] & run.direct[a:b]))
+        general = np.flatnonzero(~(run.words.canonical[a:b] & run.words.direct[a:b]))
         if len(general):  # the general path keeps the line ending it last wrote
             self._ending = "\r\n" if raws[general[-1]].endswith("\r\n") else "\n"
 
@@ -589,7 +590,7 @@ class ProgramWriter:
         """The written position after lines a:b (see :meth:`_appended_words`): per axis, the
         source value of a kept word, or the rounded value of a rewritten or appended one, of
         the last line that wrote it; else the position before."""
-        present = run.present[a:b]
+        present = run.words.present[a:b]
         written = present | appended
         out = np.asarray(self._pos if self._pos_rounded else [
             float(spec % x) for spec, x in zip(self._spec_mm, self._pos, strict=True)
