@@ -470,6 +470,7 @@ class ProgramWriter:
         rewrite = moved & ~same  # present words get new text (else they keep their own)
         omitted = not present.all()
         window = 256 if omitted else k
+        not_ok = np.flatnonzero(~ok)
         i = 0
         while i < k:
             if not ok[i] or not (
@@ -478,7 +479,10 @@ class ProgramWriter:
                 self._run_line(run, i, points, bounds, feeds, inserted)
                 i += 1
                 continue
-            stop = min(k, i + window)
+            # Up to the next line the array path cannot take anyway (so that the work of a
+            # window is proportional to the lines it writes).
+            next_bad = np.searchsorted(not_ok, i)
+            stop = min(k, i + window, int(not_ok[next_bad]) if next_bad < len(not_ok) else k)
             appended = None
             good = ok[i:stop]
             if omitted:
