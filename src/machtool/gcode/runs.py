@@ -442,11 +442,18 @@ class LineRun:
         """Absolute axis values before each line [mm, deg], (k, n)."""
         return np.vstack((np.asarray(self.start, dtype=float)[None], self.ends[:-1]))
 
-    def block(self, i: int) -> Block:
-        """Line ``i`` of the run as the :class:`~machtool.gcode.Block` the per-line path reads."""
+    def block(self, i: int, ends: list[list[float]] | None = None) -> Block:
+        """Line ``i`` of the run as the :class:`~machtool.gcode.Block` the per-line path reads.
+
+        ``ends``: ``self.ends.tolist()``, when the caller builds many Blocks.
+        """
         raw = self.raws[i]
-        end = tuple(self.ends[i].tolist())
-        start = self.start if i == 0 else tuple(self.ends[i - 1].tolist())
+        rows = self.ends if ends is None else ends
+        end = tuple(rows[i]) if ends is not None else tuple(rows[i].tolist())
+        if i == 0:
+            start = self.start
+        else:
+            start = tuple(rows[i - 1]) if ends is not None else tuple(rows[i - 1].tolist())
         feed = float(self.feed[i])
         mword = int(self.mword[i])
         if self.words.canonical[i]:

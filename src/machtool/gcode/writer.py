@@ -471,18 +471,29 @@ class ProgramWriter:
         omitted = not present.all()
         window = 256 if omitted else k
         not_ok = np.flatnonzero(~ok)
+        built: list[_RunLists] = []
+
+        def lists() -> _RunLists:  # Python lists for motion(), made once, when first needed
+            if not built:
+                built.append(_RunLists.of(run, points, bounds, feeds, inserted))
+            return built[0]
+
         i = 0
         while i < k:
             if not ok[i] or not (
                 self._hot_ok and (self._out_motion is None or run.mword[i] >= 0)
             ):
-                self._run_line(run, i, points, bounds, feeds, inserted)
+                self._run_line(run, i, lists())
                 i += 1
                 continue
             # Up to the next line the array path cannot take anyway (so that the work of a
             # window is proportional to the lines it writes).
             next_bad = np.searchsorted(not_ok, i)
             stop = min(k, i + window, int(not_ok[next_bad]) if next_bad < len(not_ok) else k)
+            if stop - i < 8:  # a few lines between others: cheaper one by one
+                self._run_line(run, i, lists())
+                i += 1
+                continue
             appended = None
             good = ok[i:stop]
             if omitted:
@@ -491,7 +502,7 @@ class ProgramWriter:
             bad = np.flatnonzero(~good)
             stop = i + int(bad[0]) if len(bad) else stop
             if stop == i:
-                self._run_line(run, i, points, bounds, feeds, inserted)
+                self._run_line(run, i, lists())
                 i += 1
                 continue
             self._write_run_lines(run, i, stop, last, same | ~rewrite, fields,
@@ -611,25 +622,18 @@ class ProgramWriter:
                     out[j] = math.copysign(np.rint(abs(x) * scale) / scale, x)
         return out
 
-    def _run_line(
-        self,
-        run: LineRun,
-        i: int,
-        points: np.ndarray,
-        bounds: np.ndarray | None,
-        feeds: np.ndarray | None,
-        inserted: np.ndarray | None,
-    ) -> None:
+    def _run_line(self, run: LineRun, i: int, lists: _RunLists) -> None:
         """Line i of a run through :meth:`motion`."""
-        lo, hi = (i, i + 1) if bounds is None else (int(bounds[i]), int(bounds[i + 1]))
+        lo, hi = lists.bounds[i], lists.bounds[i + 1]
         line_feeds = None
-        if feeds is not None:
-            f = feeds[lo:hi]
-            if not np.all(np.isnan(f)):
-                line_feeds = [None if v != v else v for v in f.tolist()]
+        if lists.feeds is not None:
+            f = lists.feeds[lo:hi]
+            if any(v is not None for v in f):
+                line_feeds = f
         self.motion(
-            run.block(i), points[lo:hi].tolist(), feeds=line_feeds,
-            inserted=None if inserted is None else inserted[lo:hi].tolist(),
+            run.block(i, lists.ends), lists.points[lo - lists.first : hi - lists.first],
+            feeds=line_feeds,
+            inserted=None if lists.inserted is None else lists.inserted[lo:hi],
         )  # fmt: skip
 
     def _motion_general(
@@ -1227,6 +1231,32 @@ def fixed_digits(values: np.ndarray, decimals: Sequence[int]) -> FixedDigits:
         fields.append(field)
         unsafe |= bad
     return FixedDigits(tuple(int(d) for d in decimals), tuple(fields), unsafe)
+
+
+@dataclass(frozen=True)
+class _RunLists:
+    """A run's arrays as Python lists, for the lines that go through ``motion()``."""
+
+    bounds: list[int]
+    first: int
+    points: list[list[float]]
+    feeds: list[float | None] | None
+    inserted: list[bool] | None
+    ends: list[list[float]]
+
+    @classmethod
+    def of(cls, run: LineRun, points: np.ndarray, bounds: np.ndarray | None,
+           feeds: np.ndarray | None, inserted: np.ndarray | None) -> _RunLists:
+        k = len(run)
+        b = list(range(k + 1)) if bounds is None else bounds.tolist()
+        lo, hi = b[0], b[-1]
+        return cls(
+            bounds=b, first=lo, points=points[lo:hi].tolist(),
+            feeds=None if feeds is None else [
+                None if v != v else v for v in feeds.tolist()],
+            inserted=None if inserted is None else inserted.tolist(),
+            ends=run.ends.tolist(),
+        )  # fmt: skip
 
 
 def _fixed_fields(values: np.ndarray, decimals: int) -> tuple[np.ndarray, np.ndarray]:
