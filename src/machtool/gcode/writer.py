@@ -473,9 +473,10 @@ class ProgramWriter:
         not_ok = np.flatnonzero(~ok)
         built: list[_RunLists] = []
 
-        def lists() -> _RunLists:  # Python lists for motion(), made once, when first needed
-            if not built:
-                built.append(_RunLists.of(run, points, bounds, feeds, inserted))
+        def lists() -> _RunLists:  # Python lists for motion(), made when first needed: of
+            if not built:  # the whole run when many lines need them, else of the line
+                many = len(not_ok) > 64
+                built.append(_RunLists(run, points, bounds, feeds, inserted, whole=many))
             return built[0]
 
         i = 0
@@ -624,17 +625,8 @@ class ProgramWriter:
 
     def _run_line(self, run: LineRun, i: int, lists: _RunLists) -> None:
         """Line i of a run through :meth:`motion`."""
-        lo, hi = lists.bounds[i], lists.bounds[i + 1]
-        line_feeds = None
-        if lists.feeds is not None:
-            f = lists.feeds[lo:hi]
-            if any(v is not None for v in f):
-                line_feeds = f
-        self.motion(
-            run.block(i, lists.ends), lists.points[lo - lists.first : hi - lists.first],
-            feeds=line_feeds,
-            inserted=None if lists.inserted is None else lists.inserted[lo:hi],
-        )  # fmt: skip
+        points, feeds, inserted = lists.line(i)
+        self.motion(run.block(i, lists.ends), points, feeds=feeds, inserted=inserted)
 
     def _motion_general(
         self,
@@ -1233,30 +1225,47 @@ def fixed_digits(values: np.ndarray, decimals: Sequence[int]) -> FixedDigits:
     return FixedDigits(tuple(int(d) for d in decimals), tuple(fields), unsafe)
 
 
-@dataclass(frozen=True)
 class _RunLists:
-    """A run's arrays as Python lists, for the lines that go through ``motion()``."""
+    """A run's arrays as Python lists, for the lines that go through ``motion()``.
 
-    bounds: list[int]
-    first: int
-    points: list[list[float]]
-    feeds: list[float | None] | None
-    inserted: list[bool] | None
-    ends: list[list[float]]
+    With ``whole``, every line is converted at once (many such lines); else each line when
+    asked for (a conversion of a whole run costs ~0.7 µs a line).
+    """
 
-    @classmethod
-    def of(cls, run: LineRun, points: np.ndarray, bounds: np.ndarray | None,
-           feeds: np.ndarray | None, inserted: np.ndarray | None) -> _RunLists:
+    def __init__(self, run: LineRun, points: np.ndarray, bounds: np.ndarray | None,
+                 feeds: np.ndarray | None, inserted: np.ndarray | None, *, whole: bool) -> None:
         k = len(run)
-        b = list(range(k + 1)) if bounds is None else bounds.tolist()
-        lo, hi = b[0], b[-1]
-        return cls(
-            bounds=b, first=lo, points=points[lo:hi].tolist(),
-            feeds=None if feeds is None else [
-                None if v != v else v for v in feeds.tolist()],
-            inserted=None if inserted is None else inserted.tolist(),
-            ends=run.ends.tolist(),
-        )  # fmt: skip
+        self.bounds = list(range(k + 1)) if bounds is None else bounds.tolist()
+        self.first = self.bounds[0]
+        self._arrays = (points, feeds, inserted)
+        self.ends: list[list[float]] | None = None
+        self._points: list[list[float]] | None = None
+        self._feeds: list[float | None] | None = None
+        self._inserted: list[bool] | None = None
+        if whole:
+            lo, hi = self.first, self.bounds[-1]
+            self._points = points[lo:hi].tolist()
+            if feeds is not None:
+                self._feeds = [None if v != v else v for v in feeds[lo:hi].tolist()]
+            if inserted is not None:
+                self._inserted = inserted[lo:hi].tolist()
+            self.ends = run.ends.tolist()
+
+    def line(self, i: int) -> tuple[list, list | None, list | None]:
+        """(points, feeds or None, inserted or None) of line i, as motion() takes them."""
+        lo, hi = self.bounds[i], self.bounds[i + 1]
+        points, feeds, inserted = self._arrays
+        if self._points is not None:
+            pts = self._points[lo - self.first : hi - self.first]
+            f = None if feeds is None else self._feeds[lo - self.first : hi - self.first]
+            ins = None if inserted is None else self._inserted[lo - self.first : hi - self.first]
+        else:
+            pts = points[lo:hi].tolist()
+            f = None if feeds is None else [None if v != v else v for v in feeds[lo:hi].tolist()]
+            ins = None if inserted is None else inserted[lo:hi].tolist()
+        if f is not None and all(v is None for v in f):
+            f = None
+        return pts, f, ins
 
 
 def _fixed_fields(values: np.ndarray, decimals: int) -> tuple[np.ndarray, np.ndarray]:
