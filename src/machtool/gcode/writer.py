@@ -468,9 +468,8 @@ class ProgramWriter:
             ok &= ~unsafe | same
             fields = line_digits.fields
         rewrite = moved & ~same  # present words get new text (else they keep their own)
-        omitted = not present.all()
-        window = 256 if omitted else k
         not_ok = np.flatnonzero(~ok)
+        with_omitted = np.flatnonzero(~present.all(axis=1))
         built: list[_RunLists] = []
 
         def lists() -> _RunLists:  # Python lists for motion(), made when first needed: of
@@ -490,14 +489,22 @@ class ProgramWriter:
             # Up to the next line the array path cannot take anyway (so that the work of a
             # window is proportional to the lines it writes).
             next_bad = np.searchsorted(not_ok, i)
-            stop = min(k, i + window, int(not_ok[next_bad]) if next_bad < len(not_ok) else k)
+            stop = min(k, int(not_ok[next_bad]) if next_bad < len(not_ok) else k)
+            # Lines of every axis need no append decision: up to the next line that omits one;
+            # from such a line on, windows of 256 lines.
+            next_omitted = np.searchsorted(with_omitted, i)
+            at_omitted = next_omitted < len(with_omitted) and with_omitted[next_omitted] == i
+            if at_omitted:
+                stop = min(stop, i + 256)
+            elif next_omitted < len(with_omitted):
+                stop = min(stop, int(with_omitted[next_omitted]))
             if stop - i < 8:  # a few lines between others: cheaper one by one
                 self._run_line(run, i, lists())
                 i += 1
                 continue
             appended = None
             good = ok[i:stop]
-            if omitted:
+            if at_omitted:
                 appended, clear = self._appended_words(run, i, stop, last, fields, rewrite)
                 good = good & clear & ~(appended.any(axis=1) & unsafe[i:stop])
             bad = np.flatnonzero(~good)
@@ -1342,9 +1349,12 @@ def _render_run(
         out[j >= count[:, None]] = 0
         return out
 
-    def choose(field: np.ndarray, own: np.ndarray) -> np.ndarray:
-        if not keep.any():
+    kept = keep.any()
+
+    def choose(field: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+        if not kept:
             return field
+        own = gather(starts + np.maximum(lo, 0), np.maximum(hi - lo, 0))
         area = np.zeros((m, max(field.shape[1], own.shape[1])), dtype=np.uint8)
         area[:, : field.shape[1]] = field
         area[keep] = 0
@@ -1361,7 +1371,7 @@ def _render_run(
                 parts.append(np.broadcast_to(between, (m, 2)))
             else:
                 parts.append(gather(starts + previous, lo - previous))
-            parts.append(choose(field, gather(starts + lo, hi - lo)))
+            parts.append(choose(field, lo, hi))
             previous = hi
         parts.append(gather(starts + previous, lens - previous))
     else:
@@ -1369,9 +1379,7 @@ def _render_run(
         present = lo_all >= 0
         order = np.argsort(np.where(present, lo_all, np.iinfo(np.int64).max), axis=1,
                            kind="stable")
-        texts = [choose(field, gather(starts + np.maximum(lo_all[:, j], 0),
-                                      np.maximum(hi_all[:, j] - lo_all[:, j], 0)))
-                 for j, field in enumerate(fields)]
+        texts = [choose(field, lo_all[:, j], hi_all[:, j]) for j, field in enumerate(fields)]
         width = max(t.shape[1] for t in texts)
         stack = np.zeros((m, len(texts), width), dtype=np.uint8)
         for j, t in enumerate(texts):
