@@ -448,12 +448,9 @@ class LineRun:
         ``ends``: ``self.ends.tolist()``, when the caller builds many Blocks.
         """
         raw = self.raws[i]
-        rows = self.ends if ends is None else ends
-        end = tuple(rows[i]) if ends is not None else tuple(rows[i].tolist())
-        if i == 0:
-            start = self.start
-        else:
-            start = tuple(rows[i - 1]) if ends is not None else tuple(rows[i - 1].tolist())
+        rows = ends if ends is not None else self.ends[max(i - 1, 0) : i + 1].tolist()
+        end = tuple(rows[i if ends is not None else -1])
+        start = self.start if i == 0 else tuple(rows[i - 1 if ends is not None else 0])
         feed = float(self.feed[i])
         mword = int(self.mword[i])
         if self.words.canonical[i]:

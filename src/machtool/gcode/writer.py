@@ -502,10 +502,11 @@ class ProgramWriter:
                 self._run_line(run, i, lists())
                 i += 1
                 continue
-            appended = None
+            appended = after = None
             good = ok[i:stop]
             if at_omitted:
-                appended, clear = self._appended_words(run, i, stop, last, fields, rewrite)
+                appended, clear, after = self._appended_words(run, i, stop, last, fields,
+                                                              rewrite)
                 good = good & clear & ~(appended.any(axis=1) & unsafe[i:stop])
             bad = np.flatnonzero(~good)
             stop = i + int(bad[0]) if len(bad) else stop
@@ -513,8 +514,11 @@ class ProgramWriter:
                 self._run_line(run, i, lists())
                 i += 1
                 continue
-            self._write_run_lines(run, i, stop, last, same | ~rewrite, fields,
-                                  None if appended is None else appended[: stop - i])
+            self._write_run_lines(
+                run, i, stop, last, same | ~rewrite, fields,
+                None if appended is None else appended[: stop - i],
+                None if after is None else after[stop - i - 1],
+            )  # fmt: skip
             i = stop
 
     def _appended_words(
@@ -525,7 +529,7 @@ class ProgramWriter:
         last: np.ndarray,
         fields: tuple[np.ndarray, ...],
         rewrite: np.ndarray,
-    ) -> tuple[np.ndarray, np.ndarray]:
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Omitted axes the general path appends on lines a:b, and the lines it can decide.
 
         The general path appends an omitted axis when its value differs from the written
@@ -534,7 +538,8 @@ class ProgramWriter:
         test compares rows of digits; a line where the two tests disagree is left out.
 
         Returns:
-            ``(appended (b - a, n), clear (b - a,))``.
+            ``(appended (b - a, n), clear (b - a,), written position after each line
+            (b - a, n))``.
         """
         m = b - a
         n = self._nax
@@ -565,7 +570,7 @@ class ProgramWriter:
                          np.asarray(start, dtype=float)[None, :])
         before = np.vstack((np.asarray(start, dtype=float)[None, :], after[:-1]))
         ambiguous = ~present & differs & (np.abs(v - before) <= _SAME)
-        return appended, ~np.any(ambiguous, axis=1)
+        return appended, ~np.any(ambiguous, axis=1), after
 
     def _write_run_lines(
         self,
@@ -576,8 +581,10 @@ class ProgramWriter:
         keep: np.ndarray,
         fields: tuple[np.ndarray, ...],
         appended: np.ndarray | None,
+        after: np.ndarray | None,
     ) -> None:
-        """Lines a:b of a run through the array path (``keep``: lines whose words stay)."""
+        """Lines a:b of a run through the array path (``keep``: lines whose words stay;
+        ``after``: the written position after them, where lines omit axes)."""
         raws = run.raws[a:b]
         adds = appended is not None and appended.any()
         if keep[a:b].all() and not adds:
@@ -590,8 +597,8 @@ class ProgramWriter:
             ))  # fmt: skip
         self.lines_written += b - a
         j = b - 1
-        if appended is not None:  # general lines: the written position, word by word
-            self._pos = tuple(self._run_after_line(run, a, b, last, keep, appended).tolist())
+        if after is not None:  # lines that omit axes: the written position, word by word
+            self._pos = tuple(after.tolist())
             self._pos_rounded = True
         elif keep[j]:
             self._pos = tuple(run.ends[j].tolist())
@@ -605,30 +612,6 @@ class ProgramWriter:
         general = np.flatnonzero(~(run.words.canonical[a:b] & run.words.direct[a:b]))
         if len(general):  # the general path keeps the line ending it last wrote
             self._ending = "\r\n" if raws[general[-1]].endswith("\r\n") else "\n"
-
-    def _run_after_line(
-        self, run: LineRun, a: int, b: int, last: np.ndarray, keep: np.ndarray,
-        appended: np.ndarray,
-    ) -> np.ndarray:
-        """The written position after lines a:b (see :meth:`_appended_words`): per axis, the
-        source value of a kept word, or the rounded value of a rewritten or appended one, of
-        the last line that wrote it; else the position before."""
-        present = run.words.present[a:b]
-        written = present | appended
-        out = np.asarray(self._pos if self._pos_rounded else [
-            float(spec % x) for spec, x in zip(self._spec_mm, self._pos, strict=True)
-        ], dtype=float)
-        for j, d in enumerate(self._dec_mm):
-            at = np.flatnonzero(written[:, j])
-            if len(at):
-                line = at[-1]
-                if present[line, j] and keep[a + line]:
-                    out[j] = run.ends[a + line, j]
-                else:
-                    scale = 10.0**d
-                    x = last[a + line, j]
-                    out[j] = math.copysign(np.rint(abs(x) * scale) / scale, x)
-        return out
 
     def _run_line(self, run: LineRun, i: int, lists: _RunLists) -> None:
         """Line i of a run through :meth:`motion`."""
