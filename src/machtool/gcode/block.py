@@ -67,7 +67,7 @@ class Block:
     _segs: list[str] | None = field(default=None, repr=False, compare=False)
     # Motion mode the line itself sets when copied verbatim (stated G0..G3), else None.
     _mword: int | None = field(default=None, repr=False, compare=False)
-    # Shape plan of a fast line (see reader.Shape), shared by lines of the same word letters.
+    # Shape plan of a fast line (see runs.Shape), shared by lines of the same word letters.
     _plan: Any = field(default=None, repr=False, compare=False)
 
     @property

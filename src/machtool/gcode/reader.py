@@ -70,7 +70,7 @@ from machtool.gcode.block import Block, BlockKind
 from machtool.gcode.dialects import Dialect, guess_dialect
 from machtool.gcode.lexer import lex_line
 from machtool.gcode.modal import FeedMode, ModalState, Motion, Plane
-from machtool.gcode.runs import MIN_RUN, LineRun, LineScan, scan_lines, word_plan
+from machtool.gcode.runs import MIN_RUN, LineRun, LineScan, Shape, scan_lines, shape_for
 
 __all__ = ["ROTARY_LETTERS", "ProgramReader", "ReaderOptions"]
 
@@ -90,39 +90,6 @@ _INCH_RADIUS_TOLERANCE = 0.0002 * _MM_PER_INCH
 _MOTIONS = (Motion.RAPID, Motion.LINEAR, Motion.ARC_CW, Motion.ARC_CCW)
 _HEAD = itemgetter(0)
 _TAIL = itemgetter(slice(1, None))
-
-
-class Shape:
-    """Plan of a fast line (single-spaced words of axes, F, G0/G1, leading N), shared by all
-    lines with the same word letters in the same order. Hashed by identity.
-
-    Attributes:
-        key: The word letters, e.g. ``"XYZBCF"``.
-        pairs: ``(word index, axis index)`` of the axis words.
-        direct: ``(first, last + 1)`` word indices when the words are all the machine's axes in
-            machine order, else ``None``.
-        f_index: Word index of F, or -1.
-        g_index: Word index of G, or -1.
-    """
-
-    __slots__ = ("direct", "f_index", "g_index", "key", "pairs")
-
-    def __init__(
-        self,
-        key: str,
-        pairs: tuple[tuple[int, int], ...],
-        direct: tuple[int, int] | None,
-        f_index: int,
-        g_index: int,
-    ) -> None:
-        self.key = key
-        self.pairs = pairs
-        self.direct = direct
-        self.f_index = f_index
-        self.g_index = g_index
-
-    def __repr__(self) -> str:
-        return f"Shape({self.key!r})"
 
 
 # G codes (x10, G90.1 -> 901) that machtool interprets, by modal group.
@@ -348,7 +315,6 @@ class ProgramReader:
         self._snap = ModalState()
         self._started = False
         self._shapes: dict[str, Shape | None] = {}
-        self._fast_letters = frozenset("FGN").union(axes_t)
         # Passthrough bookkeeping: axes whose value is unknown (bit mask), motion mode unknown,
         # and the line of the last passed-through block that made them so.
         self._all_axes = (1 << len(axes_t)) - 1
@@ -519,23 +485,9 @@ class ProgramReader:
         plan = self._shapes.get(key, False)
         if plan is not False:
             return plan
-        plan = None
-        letters = set(key)
-        if (
-            len(letters) == len(key)
-            and letters <= self._fast_letters
-            and "N" not in key[1:]
-            and (len(self._shapes) < 10_000 or word_plan(key, self.axes) is not None)
-        ):
-            pairs = tuple((k, self._ax_index[c]) for k, c in enumerate(key) if c in self._ax_index)
-            nax = len(self.axes)
-            direct = None
-            if len(pairs) == nax and all(
-                vi == pairs[0][0] + ai and ai == j for j, (vi, ai) in enumerate(pairs)
-            ):
-                direct = (pairs[0][0], pairs[0][0] + nax)
-            plan = Shape(key, pairs, direct, key.find("F"), key.find("G"))
-        self._shapes[key] = plan
+        plan = shape_for(key, self.axes)
+        if len(self._shapes) < 10_000:  # a memory guard against programs of distinct lines
+            self._shapes[key] = plan
         return plan
 
     def _blocks(self, lines: Iterable[str], n: int = 0) -> Iterator[Block]:

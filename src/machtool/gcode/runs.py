@@ -15,8 +15,8 @@ Block, and the writer falls back to it for any line it cannot write as an array)
 - ASCII only; words ``letter [spaces] [sign] digits-with-at-most-one-point`` (at least one
   digit), the letters upper-case machine axes, F, G or N; words packed (``X1.Y2.``) or separated
   by spaces, spaces also at the start and the end; the line ends with ``\n`` or ``\r\n``;
-- the word letters form a reader fast shape (see ``reader.Shape``): distinct letters, at least
-  one axis, N only first; omitted axes keep their values (modal), axes may come in any order;
+- the word letters form a fast shape (:func:`shape_for`): distinct letters, at least one
+  axis, N only first; omitted axes keep their values (modal), axes may come in any order;
 - G is 0 or 1, F is not negative, every number is finite.
 
 *Canonical* lines (single spaces between words, none elsewhere) are what the reader's per-line
@@ -45,7 +45,7 @@ from machtool.gcode.dialects import Dialect
 from machtool.gcode.lexer import lex_line
 from machtool.gcode.modal import ModalState, Motion
 
-__all__ = ["LineRun", "LineScan", "LineWords", "scan_lines", "word_plan"]
+__all__ = ["LineRun", "LineScan", "LineWords", "Shape", "scan_lines", "shape_for", "word_plan"]
 
 #: Runs shorter than this are read line by line (a run's fixed cost is tens of microseconds).
 MIN_RUN = 32
@@ -142,12 +142,45 @@ class LineScan:
     words: LineWords
 
 
-@functools.lru_cache(maxsize=4096)
-def word_plan(key: str, axes: tuple[str, ...]) -> tuple[tuple[int, ...], int, int] | None:
-    """Word indices of a fast shape's axis words (machine order, -1 if omitted), F and G.
+class Shape:
+    """Plan of a fast line (words of axes, F, G0/G1, a leading N), shared by all lines with
+    the same word letters in the same order (:func:`shape_for`). Hashed by identity.
 
-    A fast shape (as ``reader.Shape``): distinct letters among the axes, F, G and N, N only
-    first, at least one axis. None for any other key.
+    Attributes:
+        key: The word letters, e.g. ``"XYZBCF"``.
+        pairs: ``(word index, axis index)`` of the axis words.
+        direct: ``(first, last + 1)`` word indices when the words are all the machine's axes in
+            machine order, else ``None``.
+        f_index: Word index of F, or -1.
+        g_index: Word index of G, or -1.
+    """
+
+    __slots__ = ("direct", "f_index", "g_index", "key", "pairs")
+
+    def __init__(
+        self,
+        key: str,
+        pairs: tuple[tuple[int, int], ...],
+        direct: tuple[int, int] | None,
+        f_index: int,
+        g_index: int,
+    ) -> None:
+        self.key = key
+        self.pairs = pairs
+        self.direct = direct
+        self.f_index = f_index
+        self.g_index = g_index
+
+    def __repr__(self) -> str:
+        return f"Shape({self.key!r})"
+
+
+@functools.lru_cache(maxsize=4096)
+def shape_for(key: str, axes: tuple[str, ...]) -> Shape | None:
+    """The plan of a fast line whose word letters are ``key``, or None if it is not one.
+
+    A fast line has distinct letters among the axes, F, G and N, and N only first. The one
+    rule of the reader's per-line fast path and of :func:`scan_lines`.
 
     Args:
         key: The word letters of a line, e.g. ``"NGXYZBCF"``.
@@ -156,10 +189,32 @@ def word_plan(key: str, axes: tuple[str, ...]) -> tuple[tuple[int, ...], int, in
     letters = set(key)
     if len(letters) != len(key) or not letters <= set("FGN").union(axes) or "N" in key[1:]:
         return None
-    words = tuple(key.find(a) for a in axes)
-    if max(words) < 0:
+    index = {a: i for i, a in enumerate(axes)}
+    pairs = tuple((k, index[c]) for k, c in enumerate(key) if c in index)
+    first = key.find(axes[0])  # every axis, contiguous and in machine order?
+    direct = None
+    if first >= 0 and key[first : first + len(axes)] == "".join(axes):
+        direct = (first, first + len(axes))
+    return Shape(key, pairs, direct, key.find("F"), key.find("G"))
+
+
+@functools.lru_cache(maxsize=4096)
+def word_plan(key: str, axes: tuple[str, ...]) -> tuple[tuple[int, ...], int, int] | None:
+    """Word indices of a fast line's axis words (machine order, -1 if omitted), F and G.
+
+    None unless ``key`` is a fast shape (:func:`shape_for`) with at least one axis word.
+
+    Args:
+        key: The word letters of a line.
+        axes: Machine axis letters in machine order.
+    """
+    shape = shape_for(key, axes)
+    if shape is None or not shape.pairs:
         return None
-    return words, key.find("F"), key.find("G")
+    words = [-1] * len(axes)
+    for word, axis in shape.pairs:
+        words[axis] = word
+    return tuple(words), shape.f_index, shape.g_index
 
 
 def scan_lines(lines: Sequence[str], axes: Sequence[str]) -> LineScan:

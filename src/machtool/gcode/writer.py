@@ -144,7 +144,7 @@ def _finish(txt: str, strip: bool, dot: bool, lead: bool) -> str:
 
 
 class _HotPlan(NamedTuple):
-    """Writer-side plan of a reader Shape whose words are all the machine's axes, contiguous."""
+    """Writer-side plan of a Shape (runs.py) whose words are all the machine's axes, contiguous."""
 
     first: int  # word index of the first axis word
     stop: int  # word index after the last axis word
@@ -319,7 +319,7 @@ class ProgramWriter:
         """
         if feeds is None and self._hot_ok and len(points) == 1:
             # Hot path: a single-spaced line of all the machine's axes, G90 mm, one point. Its
-            # plan exists only for fast-read linear MOTION blocks (see reader.Shape).
+            # plan exists only for fast-read linear MOTION blocks (see runs.Shape).
             plan = block._plan
             hot = self._hot.get(plan, False) if plan is not None else None
             if hot is False:
@@ -694,7 +694,7 @@ class ProgramWriter:
     # ------------------------------------------------------------------ helpers
 
     def _hot_plan(self, plan) -> _HotPlan | None:
-        """Writer plan for a reader Shape (None: not eligible for the hot path)."""
+        """Writer plan for a Shape (runs.py) (None: not eligible for the hot path)."""
         hot = None
         pairs = plan.pairs
         nax = len(self.axes)
