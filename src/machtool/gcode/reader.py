@@ -70,7 +70,15 @@ from machtool.gcode.block import Block, BlockKind
 from machtool.gcode.dialects import Dialect, guess_dialect
 from machtool.gcode.lexer import lex_line
 from machtool.gcode.modal import FeedMode, ModalState, Motion, Plane
-from machtool.gcode.runs import MIN_RUN, LineRun, LineScan, Shape, scan_lines, shape_for
+from machtool.gcode.runs import (
+    MIN_RUN,
+    LineRun,
+    LineScan,
+    Shape,
+    forward_fill,
+    scan_lines,
+    shape_for,
+)
 
 __all__ = ["ROTARY_LETTERS", "ProgramReader", "ReaderOptions"]
 
@@ -451,24 +459,14 @@ class ProgramReader:
         """The LineRun of lines ``a:b`` of a group (their scan rows start at ``r``)."""
         k = b - a
         words = scan.words.take(slice(r, r + k))
-        present = words.present
         ends = scan.ends[r : r + k]
-        if not present.all():  # omitted axes keep their last value
-            index = np.arange(k)[:, None]
-            last = np.maximum.accumulate(np.where(present, index, -1), axis=0)
-            ends = np.where(
-                last >= 0, np.take_along_axis(ends, np.maximum(last, 0), axis=0),
-                np.asarray(self._pos, dtype=float)[None, :],
-            )  # fmt: skip
+        if not words.present.all():  # omitted axes keep their last value
+            ends = forward_fill(ends, words.present, self._pos)
         mword = scan.mword[r : r + k]
         fvalue = scan.fvalue[r : r + k]
-        index = np.arange(k)
-        stated = np.maximum.accumulate(np.where(mword >= 0, index, -1))
-        motion = np.where(stated >= 0, mword[np.maximum(stated, 0)], self._motion).astype(np.int8)
-        has_f = ~np.isnan(fvalue)
-        with_f = np.maximum.accumulate(np.where(has_f, index, -1))
-        initial = np.nan if self._feed_raw is None else self._feed_raw
-        feed = np.where(with_f >= 0, fvalue[np.maximum(with_f, 0)], initial)
+        motion = forward_fill(mword, mword >= 0, self._motion).astype(np.int8)
+        feed = forward_fill(fvalue, ~np.isnan(fvalue), np.nan if self._feed_raw is None
+                            else self._feed_raw)
         run = LineRun(
             first_line=n + a + 1, raws=group[a:b], start=self._pos, ends=ends, motion=motion,
             mword=mword, feed=feed, words=words, state=self._snap, shape_of=self._shape,
@@ -476,7 +474,7 @@ class ProgramReader:
         )  # fmt: skip
         self._pos = tuple(ends[-1].tolist())
         self._motion = int(motion[-1])
-        if with_f[-1] >= 0:
+        if not np.isnan(feed[-1]):
             self._feed_raw = float(feed[-1])
         return run
 

@@ -45,7 +45,16 @@ from machtool.gcode.dialects import Dialect
 from machtool.gcode.lexer import lex_line
 from machtool.gcode.modal import ModalState, Motion
 
-__all__ = ["LineRun", "LineScan", "LineWords", "Shape", "scan_lines", "shape_for", "word_plan"]
+__all__ = [
+    "LineRun",
+    "LineScan",
+    "LineWords",
+    "Shape",
+    "forward_fill",
+    "scan_lines",
+    "shape_for",
+    "word_plan",
+]
 
 #: Runs shorter than this are read line by line (a run's fixed cost is tens of microseconds).
 MIN_RUN = 32
@@ -433,6 +442,20 @@ def _rescan(
     out = np.zeros(len(lines), dtype=bool)
     out[np.flatnonzero(keep)[sub.valid]] = True
     return LineScan(out, sub.ends, sub.mword, sub.fvalue, sub.words)
+
+
+def forward_fill(values: np.ndarray, given: np.ndarray, initial) -> np.ndarray:
+    """Modal values: each row takes the last given value at or before it, else ``initial``.
+
+    Args:
+        values: Values, (k,) or (k, n).
+        given: Where a value is given (the others are ignored), same shape.
+        initial: The value before the first row: a scalar, or (n,).
+    """
+    index = np.arange(len(values)).reshape((-1,) + (1,) * (values.ndim - 1))
+    last = np.maximum.accumulate(np.where(given, index, -1), axis=0)
+    filled = np.take_along_axis(values, np.maximum(last, 0), axis=0)
+    return np.where(last >= 0, filled, np.asarray(initial, dtype=values.dtype))
 
 
 def _empty(k: int, n: int) -> LineScan:

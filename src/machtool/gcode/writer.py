@@ -53,7 +53,7 @@ from machtool.exceptions import AxisValueError, GcodeError
 from machtool.gcode.block import Block, BlockKind
 from machtool.gcode.modal import FeedMode
 from machtool.gcode.reader import AXIS_LETTERS, ROTARY_LETTERS
-from machtool.gcode.runs import LineRun
+from machtool.gcode.runs import LineRun, forward_fill
 
 __all__ = ["FixedDigits", "ProgramWriter", "WriterOptions", "fixed_digits", "format_number"]
 
@@ -563,11 +563,7 @@ class ProgramWriter:
         # of rewritten or appended words, else carried over.
         kept = present & ~rewrite[a:b, None]
         value = np.where(kept, run.ends[a:b], rounded)
-        written = present | appended
-        index = np.where(written, np.arange(m)[:, None], -1)
-        carry = np.maximum.accumulate(index, axis=0)
-        after = np.where(carry >= 0, np.take_along_axis(value, np.maximum(carry, 0), axis=0),
-                         np.asarray(start, dtype=float)[None, :])
+        after = forward_fill(value, present | appended, start)
         before = np.vstack((np.asarray(start, dtype=float)[None, :], after[:-1]))
         ambiguous = ~present & differs & (np.abs(v - before) <= _SAME)
         return appended, ~np.any(ambiguous, axis=1), after
