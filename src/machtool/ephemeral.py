@@ -236,7 +236,6 @@ class PointCompensator:
         self.linear = np.flatnonzero(~self.rotary)
         self.max_correction = np.where(self.rotary, options.max_correction_angle / DEG_PER_RAD,
                                        options.max_correction_length / MM_PER_M)
-        self._reach: dict[Machine, float] = {}  # see length_bounds [mm]
         #: Decimals of the written axis values (the writer's, for :func:`fixed_digits`).
         self.decimals = tuple(options.writer.angle_decimals if r
                               else options.writer.length_decimals for r in self.rotary)
@@ -304,9 +303,8 @@ class PointCompensator:
 
         Along a segment the tip moves relative to the workpiece at most
         ``Σ |dq_linear| + Σ |dθ_rotary| · r``, ``r`` the largest distance of the tip from a
-        rotary axis line; ``r`` is at most the sum of the lengths of every fixed offset of the
-        kinematic chain (joint placements, workpiece and tool frames) plus the largest linear
-        axis values of the segment (triangle inequality along the chain). The bound is what
+        rotary axis line; ``r`` is at most :attr:`Machine.reach` plus the largest linear axis
+        values of the segment (triangle inequality along the chain). The bound is what
         lets :func:`compensate_program` skip the sampled estimate of short moves: the estimate
         never exceeds the true length.
 
@@ -315,18 +313,10 @@ class PointCompensator:
             start: Segment starts in program units [mm, deg], (M, n).
             end: Segment ends, (M, n).
         """
-        reach = self._reach.get(machine)
-        if reach is None:
-            model = machine.model
-            frames = (machine.description.workpiece_frame, machine.description.tool_frame)
-            reach = (sum(float(np.linalg.norm(p.translation)) for p in model.jointPlacements)
-                     + sum(float(np.linalg.norm(model.frames[model.getFrameId(f)]
-                                                .placement.translation)) for f in frames)
-                     ) * MM_PER_M
-            self._reach[machine] = reach
         lin, rot = self.linear, self.rotary
         step = end - start
-        radius = reach + np.sum(np.maximum(np.abs(start[:, lin]), np.abs(end[:, lin])), axis=1)
+        travel = np.maximum(np.abs(start[:, lin]), np.abs(end[:, lin]))
+        radius = machine.reach * MM_PER_M + np.sum(travel, axis=1)
         return (np.sum(np.abs(step[:, lin]), axis=1)
                 + np.sum(np.abs(step[:, rot]), axis=1) / DEG_PER_RAD * radius)
 
@@ -659,19 +649,15 @@ def _compensate_chunk(compensator: PointCompensator, data: _ChunkInput, detail: 
     tool_lengths = np.unique(tools)
     for tool in tool_lengths:
         machine = compensator.machines.get(None if np.isnan(tool) else float(tool))
-        if len(tool_lengths) == 1:  # one tool: no masked copies (most programs, most chunks)
-            result, out_program = compensator.run(machine, program, lines)
-            nominal, compensated = result.nominal, result.compensated
-            before, after, iterations = result.before, result.after, result.iterations
-        else:
-            mask = np.isnan(tools) if np.isnan(tool) else tools == tool
-            result, compensated_program = compensator.run(machine, program[mask], lines[mask])
-            out_program[mask] = compensated_program
-            nominal[mask] = result.nominal
-            compensated[mask] = result.compensated
-            before[mask] = result.before
-            after[mask] = result.after
-            iterations[mask] = result.iterations
+        # One tool (most chunks): a slice, so that nothing is gathered or scattered by mask.
+        mask = (slice(None) if len(tool_lengths) == 1
+                else np.isnan(tools) if np.isnan(tool) else tools == tool)
+        result, out_program[mask] = compensator.run(machine, program[mask], lines[mask])
+        nominal[mask] = result.nominal
+        compensated[mask] = result.compensated
+        before[mask] = result.before
+        after[mask] = result.after
+        iterations[mask] = result.iterations
         unconverged += int(np.count_nonzero(~result.converged))
     maxima = tuple(float(np.sqrt(np.max(np.einsum("ij,ij->i", t[:, k], t[:, k]))))
                    for t in (before, after) for k in (slice(0, 3), slice(3, 6)))

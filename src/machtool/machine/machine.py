@@ -270,6 +270,20 @@ class Machine:
         """``J_E = ∂τv/∂Ep`` (Eq. 4-2), shape (6, len(names)); names default to all link errors."""
         return self.state(q).sensitivity(names)
 
+    @cached_property
+    def reach(self) -> float:
+        """Sum of the lengths of every fixed offset of the nominal chain [m].
+
+        Joint placements plus the workpiece and tool frames: by the triangle inequality along
+        the chain, the tool tip is never farther than this plus the linear axis travels from
+        any joint axis (used to bound tool-tip path lengths).
+        """
+        model = self.model
+        frames = (self.description.workpiece_frame, self.description.tool_frame)
+        return sum(float(np.linalg.norm(p.translation)) for p in model.jointPlacements) + sum(
+            float(np.linalg.norm(model.frames[model.getFrameId(f)].placement.translation))
+            for f in frames)
+
     # --------------------------------------------------------------------- batch
     @cached_property
     def _compiled(self) -> _Compiled:
