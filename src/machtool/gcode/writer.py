@@ -155,6 +155,8 @@ class _HotPlan(NamedTuple):
 
 def _num_text(word: str) -> tuple[str, str]:
     """Split a word into (letter and blanks, number text)."""
+    if word[1:2] not in (" ", "\t"):  # no blank after the letter (every fast-read word)
+        return word[:1], word[1:]
     i = 1
     n = len(word)
     while i < n and word[i] in " \t":
@@ -1036,11 +1038,7 @@ class ProgramWriter:
                     if -_SAME <= v - e <= _SAME:
                         pos[i] = e
                         continue
-                    w = words[wi]
-                    if fast:
-                        head, num = letter, w[1:]
-                    else:
-                        head, num = _num_text(w)
+                    head, num = _num_text(words[wi])
                     if abs(v - e) < near[i] * s:
                         txt = self._fmt(v / s, specs[i], num)
                         if float(txt) == _num_value(num):
@@ -1056,11 +1054,7 @@ class ProgramWriter:
                     if -_SAME <= v - e <= _SAME and -_SAME <= pos[i] - start_src[i] <= _SAME:
                         pos[i] = e
                         continue
-                    w = words[wi]
-                    if fast:
-                        head, num = letter, w[1:]
-                    else:
-                        head, num = _num_text(w)
+                    head, num = _num_text(words[wi])
                     orig = _num_value(num)
                     txt = self._fmt((v - pos[i]) / s, specs[i], num)
                     inc = float(txt)
@@ -1097,7 +1091,7 @@ class ProgramWriter:
         if fk >= 0:
             if want is not None and want != src_feed:
                 w = words[fk]
-                head, num = ("F", w[1:]) if fast else _num_text(w)
+                head, num = _num_text(w)
                 txt = self._feed_text(block, want, num)
                 if float(txt) != _num_value(num):
                     words[fk] = head + txt
@@ -1117,7 +1111,7 @@ class ProgramWriter:
         if mk >= 0:
             if is_arc:
                 w = words[mk]
-                head, num = ("G", w[1:]) if fast else _num_text(w)
+                head, num = _num_text(w)
                 words[mk] = head + ("01" if num.startswith("0") else "1")
                 changed = True
         else:
