@@ -78,6 +78,7 @@ from machtool.gcode.runs import (
     forward_fill,
     scan_lines,
     shape_for,
+    true_runs,
 )
 
 __all__ = ["ROTARY_LETTERS", "ProgramReader", "ReaderOptions"]
@@ -433,10 +434,10 @@ class ProgramReader:
     def _group(self, group: list[str], n: int, scan: LineScan, items: list) -> None:
         """Read one group: runs of valid lines as LineRuns, the rest line by line."""
         valid = scan.valid
-        edges = np.flatnonzero(np.diff(np.r_[0, valid.view(np.int8), 0]))
+        run_start, run_stop = true_runs(valid)
         row = np.cumsum(valid) - valid  # index of each valid line in the scan's arrays
         done = 0
-        for a, b in zip(edges[0::2].tolist(), edges[1::2].tolist(), strict=True):
+        for a, b in zip(run_start.tolist(), run_stop.tolist(), strict=True):
             if b - a < MIN_RUN:
                 continue
             if done < a:

@@ -53,6 +53,7 @@ __all__ = [
     "forward_fill",
     "scan_lines",
     "shape_for",
+    "true_runs",
     "word_plan",
 ]
 
@@ -227,7 +228,7 @@ def word_plan(key: str, axes: tuple[str, ...]) -> tuple[tuple[int, ...], int, in
 
 
 def scan_lines(lines: Sequence[str], axes: Sequence[str]) -> LineScan:
-    """Find and parse the simple direct motion lines among ``lines`` (see the module docstring).
+    """Find and parse the simple motion lines among ``lines`` (see the module docstring).
 
     A pure function of the text (no modal state), so that it can run in a worker process.
 
@@ -248,7 +249,8 @@ def scan_lines(lines: Sequence[str], axes: Sequence[str]) -> LineScan:
     lens = np.fromiter(map(len, lines), dtype=np.int64, count=k)
     cum = np.cumsum(lens)
     starts = cum - lens
-    c = np.frombuffer(raw.translate(_class_table("FGN" + "".join(axes))), dtype=np.uint8)
+    classes = _class_table("FGN" + "".join(axes))
+    c = np.frombuffer(raw.translate(classes), dtype=np.uint8)
     bad_lines = np.zeros(k, dtype=bool)
     if len(c) < 2:
         return _empty(k, n)
@@ -268,8 +270,7 @@ def scan_lines(lines: Sequence[str], axes: Sequence[str]) -> LineScan:
         spaces = c == _SPACE
         # A run of spaces lies between a letter and its number, between a number and the next
         # letter or the line end, or before the first letter; nowhere else.
-        edge = np.diff(np.r_[0, spaces.view(np.int8), 0])
-        run_start, run_stop = np.flatnonzero(edge == 1), np.flatnonzero(edge == -1)
+        run_start, run_stop = true_runs(spaces)
         before = np.where(run_start > 0, c[np.maximum(run_start - 1, 0)], _LF)
         after = c[np.minimum(run_stop, len(c) - 1)]
         number_after = (after == _DIGIT) | (after == _DOT) | (after == _SIGN)
@@ -307,8 +308,7 @@ def scan_lines(lines: Sequence[str], axes: Sequence[str]) -> LineScan:
     axis_word, (f_index, g_index, ntok) = table[:, :n], table[:, n:].T
     vtext = "".join(compress(lines, valid)).encode("ascii")
     tstart = np.cumsum(ntok) - ntok
-    vc = c if valid.all() else np.frombuffer(
-        vtext.translate(_class_table("FGN" + "".join(axes))), dtype=np.uint8)
+    vc = c if valid.all() else np.frombuffer(vtext.translate(classes), dtype=np.uint8)
     vlens = lens[valid]
     vstart = np.cumsum(vlens) - vlens
     canonical = ~loose[valid]
@@ -322,8 +322,7 @@ def scan_lines(lines: Sequence[str], axes: Sequence[str]) -> LineScan:
             number_stop[last_word] = vstart + vlens - 1 - (vc[vstart + vlens - 2] == _CR)
     else:  # number runs (sign, digits, point): one per word, in order
         digitish = _NUMBER_CLASS[vc]
-        edge = np.diff(np.r_[0, digitish.view(np.int8), 0])
-        number_start, number_stop = np.flatnonzero(edge == 1), np.flatnonzero(edge == -1)
+        number_start, number_stop = true_runs(digitish)
     values = None
     if len(number_start) == int(ntok.sum()):
         values = _parse_numbers(vtext, vc, number_start, number_stop)
@@ -352,8 +351,7 @@ def scan_lines(lines: Sequence[str], axes: Sequence[str]) -> LineScan:
     if not canonical.all():
         # Packed: two or more words and no blank run between a number and the next letter.
         blank = vc == _SPACE
-        edge = np.diff(np.r_[0, blank.view(np.int8), 0])
-        run_start, run_stop = np.flatnonzero(edge == 1), np.flatnonzero(edge == -1)
+        run_start, run_stop = true_runs(blank)
         before = vc[np.maximum(run_start - 1, 0)]
         after = vc[np.minimum(run_stop, len(vc) - 1)]
         between = ((before == _DIGIT) | (before == _DOT)) & (after == _LETTER) & (run_start > 0)
@@ -427,8 +425,7 @@ def _rescan(
 ) -> LineScan:
     """Scan again without the lines whose numbers have two points or no digit."""
     digitish = _NUMBER_CLASS[c]
-    edge = np.diff(np.r_[0, digitish.view(np.int8), 0])
-    starts, stops = np.flatnonzero(edge == 1), np.flatnonzero(edge == -1)
+    starts, stops = true_runs(digitish)
     dots = np.searchsorted(stops, np.flatnonzero(c == _DOT), side="right")
     digits = np.searchsorted(stops, np.flatnonzero(c == _DIGIT), side="right")
     wrong = (np.bincount(dots, minlength=len(starts)) > 1) | (
@@ -442,6 +439,12 @@ def _rescan(
     out = np.zeros(len(lines), dtype=bool)
     out[np.flatnonzero(keep)[sub.valid]] = True
     return LineScan(out, sub.ends, sub.mword, sub.fvalue, sub.words)
+
+
+def true_runs(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Starts and stops (exclusive) of the runs of True in a 1-D boolean array."""
+    edge = np.diff(np.r_[0, mask.view(np.int8), 0])
+    return np.flatnonzero(edge == 1), np.flatnonzero(edge == -1)
 
 
 def forward_fill(values: np.ndarray, given: np.ndarray, initial) -> np.ndarray:
@@ -477,7 +480,7 @@ def _empty(k: int, n: int) -> LineScan:
 
 @dataclass(eq=False)
 class LineRun:
-    """Consecutive simple direct motion lines read under G90 / G21 (see the module docstring).
+    """Consecutive simple motion lines read under G90 / G21 (see the module docstring).
 
     Attributes:
         first_line: 1-based source line number of the first line.
