@@ -150,3 +150,46 @@ def test_tightening_the_tolerance_tightens_the_residual(hu40t, axes_sampler,
     default = compensate(actual, Q0, **tight)
     compensable, _ = split_residual(actual, default.compensated, default.after, Q0)
     assert np.max(np.abs(compensable)) <= 1e-11
+
+
+def test_twist_only_checks_that_fail_fall_back_to_gauss_newton(hu40t, machines_dir) -> None:
+    """With a length tolerance far below the angle tolerance, some convergence checks made
+    with the last Jacobian fail; those points must get a fresh Jacobian, and every point
+    reported converged must be one whose Gauss–Newton proposal, recomputed independently at
+    its final commands, is within the tolerance (up to the check's own bound, one tolerance)."""
+    actual = hu40t.with_errors(load_error_file(machines_dir / "hu40t" / "errors-first.yaml"))
+    rng = np.random.default_rng(5)
+    lo = np.array([a.lower for a in actual.axes])
+    hi = np.array([a.upper for a in actual.axes])
+    Q0 = rng.uniform(np.maximum(lo, -3.0), np.minimum(hi, 3.0), (2000, 5))
+    tolerances = {"tolerance_length": 1e-16, "tolerance_angle": 1e-12}
+    calls: list[tuple[str, int]] = []
+    fresh, twist_only = actual.twists_and_jacobians_cm, actual.twists
+
+    def spy_fresh(Q, *args, **kwargs):
+        calls.append(("J", len(Q)))
+        return fresh(Q, *args, **kwargs)
+
+    def spy_twist(Q, *args, **kwargs):
+        calls.append(("t", len(Q)))
+        return twist_only(Q, *args, **kwargs)
+
+    actual.twists_and_jacobians_cm, actual.twists = spy_fresh, spy_twist
+    try:
+        result = compensate(actual, Q0, **tolerances)
+    finally:
+        del actual.twists_and_jacobians_cm, actual.twists
+    # A check (twist only) was followed by fresh Jacobians for fewer points: some failed.
+    kinds = [kind for kind, _ in calls]
+    first_check = kinds.index("t")
+    assert "J" in kinds[first_check:]
+    assert calls[kinds.index("J", first_check)][1] < calls[first_check][1]
+    assert np.all(np.isfinite(result.last_update))
+    done = result.converged
+    assert done.mean() > 0.99
+    twist, J = actual.twists_and_jacobians(result.compensated[done], Q0[done])
+    step = np.stack([np.linalg.lstsq(Jk, -tk, rcond=None)[0]
+                     for Jk, tk in zip(J, twist, strict=True)])
+    bound = 2 * np.where(actual.rotary, tolerances["tolerance_angle"],
+                         tolerances["tolerance_length"])
+    assert np.all(np.abs(step) <= bound)

@@ -168,6 +168,7 @@ def compensate(
     iterations = np.zeros(n, dtype=int)
     converged = np.zeros(n, dtype=bool)
     last = np.zeros(n)
+    stale = np.zeros(n, dtype=bool)  # a check failed: the next evaluation needs a Jacobian
     before = np.empty((n, 6))
     after = np.empty((n, 6))
     factor = np.empty((machine.n_axes, machine.n_axes, n))
@@ -181,9 +182,10 @@ def compensate(
         frozen = iteration >= jacobian_updates
         # Convergence check with the last Jacobian (see the docstring): only when the
         # proposal can change by less than the tolerance, ~|Δq| |τ|.
-        check = not frozen and iteration > 0 and bool(np.all(
+        check = not frozen and iteration > 0 and not stale[active].any() and bool(np.all(
             last[active] * np.max(np.abs(after[active]), axis=1) < check_below))
         if not frozen and not check:
+            stale[active] = False
             twist, J = machine.twists_and_jacobians_cm(Q if everyone else Q[active], dcl=sub)
             L = _cholesky(_normal_matrix(J))
             Jact = J
@@ -203,11 +205,11 @@ def compensate(
         done = np.all(np.abs(step) < tolerance, axis=1)
         converged[active[done]] = True
         moving = active[~done]
+        last[moving] = np.max(np.abs(step[~done]), axis=1)
         if check:  # not converged after all: evaluate the Jacobian again, no update
-            last[moving] = np.inf
+            stale[moving] = True
             active = moving
             continue
-        last[moving] = np.max(np.abs(step[~done]), axis=1)
         if iteration == max_iterations:
             break
         Q[moving] += step[~done]
