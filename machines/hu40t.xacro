@@ -8,13 +8,22 @@
   - F (link "foundation") is at the intersection of the B and C axes, axes parallel to X, Y, Z.
   - A positive X command moves the tool +X relative to the workpiece: the X table moves -X.
   - Y and Z carry the spindle: the tool tip moves +Y, +Z.
-  - The rotary table turns the workpiece by R_y(b) then R_z(c) about F.
+  - Rotary directions are ISO 841 for table axes: a positive B or C command turns the tool
+    positively relative to the workpiece, so the table turns the workpiece the negative way,
+    by R_y(-b) then R_z(-c) about F (the B and C joint axes are -y and -z). The tool axis in the
+    workpiece frame is R_z(c) R_y(b) z = (sin b cos c, sin b sin c, cos b), as CAM
+    post-processors for B/C table machines assume. Evidence (Givi 2015): the cone-frustum
+    program of Fig. 5-8, cut on this machine and measured as a cone, is a 30-degree cone with
+    these directions and no cone with the opposite ones; they also give the sign of the Z
+    corrections of the compensated programs the thesis machined (Table 3-3, Fig. 5-9a).
   - The X, B and C joint frames and the workpiece frame W (= C frame) are at F with the axes at 0.
   - The Z joint, Y joint and spindle frames are at the spindle gauge point, at (0, 0, L) with the
     axes at 0, L the tool length; the tool-tip frame is the spindle frame translated by (0, 0, -L),
     its z axis along +Z (from the tip into the spindle).
   So the G-code axes of a workpiece point w reached with indexation (b, c) are
-  (x, y, z) = R_y(b) R_z(c) w, and G-code Z is the tool tip (as with G43 active).
+  (x, y, z) = R_y(-b) R_z(-c) w, and G-code Z is the tool tip (as with G43 active).
+  Link errors keep their ISO 230-1 meaning whatever the directions: EX0C is the offset in X of
+  the C axis line from the B axis line, EA0C and EB0C its tilts about X and Y, and so on.
 
   Lengths in metres, angles in radians (URDF). The tool length is a xacro argument in mm.
 -->
@@ -62,7 +71,7 @@
     <parent link="x_carriage"/>
     <child link="b_cradle"/>
     <origin xyz="0 0 0" rpy="0 0 0"/>
-    <axis xyz="0 1 0"/>
+    <axis xyz="0 -1 0"/>
     <limit lower="${-radians(120)}" upper="${radians(120)}" effort="10000" velocity="1.0"/>
   </joint>
   <link name="b_cradle">
@@ -77,7 +86,7 @@
     <parent link="b_cradle"/>
     <child link="c_table"/>
     <origin xyz="0 0 0" rpy="0 0 0"/>
-    <axis xyz="0 0 1"/>
+    <axis xyz="0 0 -1"/>
     <limit lower="${-turns}" upper="${turns}" effort="10000" velocity="2.0"/>
   </joint>
   <link name="c_table">

@@ -1,29 +1,57 @@
 <?xml version="1.0"?>
 <!--
   Vertical five-axis machining centre with a tilting rotary table (trunnion): an A trunnion on the
-  X/Y table carries a C rotary table. The most common five-axis VMC layout (LinuxCNC "xyzac-trt").
-  Topology WCAXYFZSt.
+  X/Y table carries a C rotary table. The LinuxCNC "xyzac-trt" machine (its trtfuncs kinematics),
+  the most common five-axis VMC layout. Topology WCAXYFZSt.
 
   Branches from the foundation F:   foundation -> Y -> X -> A -> C -> workpiece
                                     foundation -> Z -> spindle -> tool
   Frames and signs (the machine's own, stated here as machtool SPEC section 2 asks):
-  - F (link "foundation") is at the intersection of the A and C axes, axes parallel to X, Y, Z.
+  - F (link "foundation") is where the tool tip is with every axis at 0, axes parallel to X, Y, Z.
   - Positive X and Y commands move the tool +X / +Y relative to the workpiece: the saddle (Y) and
     the table (X) move -Y / -X.
   - Z carries the spindle: the tool tip moves +Z.
-  - The trunnion turns the workpiece by R_x(a) then R_z(c) about F: the G-code axes of a workpiece
-    point w reached with indexation (a, c) are (x, y, z) = R_x(a) R_z(c) w.
-  - The Y, X, A and C joint frames and the workpiece frame W (= C frame) are at F with the axes at 0.
+  - Rotary directions: LinuxCNC's, chosen by the xacro argument conventional_directions (its
+    kinematics pin conventional-directions). With the default false (LinuxCNC's default), a
+    positive A or C command turns the workpiece positively (joint axes +x, +z), i.e. the tool
+    negatively relative to the workpiece, the opposite of ISO 841; with true they are ISO 841
+    (joint axes -x, -z). With s = -1 (false) or +1 (true), the tool tip in the workpiece frame is
+        w - r = R_z(s c) (R_x(s a) (q - r - d) + d),   d = (0, y_offset, z_offset),
+    r = (x_rot_point, y_rot_point, z_rot_point), q = (x, y, z) the G-code axes: LinuxCNC's
+    forward kinematics. With r = d = 0 (the defaults) the G-code axes of a workpiece point w at
+    indexation (a, c) are (x, y, z) = R_x(-s a) R_z(-s c) w.
+  - r is the point of the C axis line in the workpiece frame (C-table coordinates), r + d the
+    A axis pivot in F (LinuxCNC's x/y/z-rot-point and y/z-offset pins, here in mm). LinuxCNC's
+    joints and pose include the tool-length offset along Z (its tool-offset pin); machtool's
+    G-code Z is the tool tip, so machtool's axes are LinuxCNC's joints less that offset.
+  - The Y and X joint frames and the workpiece frame W are at F with the axes at 0; the A joint
+    frame at r + d, the C joint frame at r (W = C frame translated by -r).
   - The Z joint and spindle frames are at the spindle gauge point (0, 0, L) with the axes at 0;
     the tool-tip frame is the spindle frame translated by (0, 0, -L), z axis along +Z.
   Minimal link-error set (3 squareness errors with Y as the reference axis, the orientation of A,
   the offset and orientation of C relative to A): EB0A EC0A EY0C EA0C EB0C EC0X EA0Z EB0Z.
 
-  Lengths in metres, angles in radians (URDF). The tool length is a xacro argument in mm.
+  Lengths in metres, angles in radians (URDF). Tool length and pivot parameters are xacro
+  arguments in mm.
 -->
 <robot name="xyzac-trt" xmlns:xacro="http://www.ros.org/wiki/xacro">
   <xacro:arg name="tool_length" default="100.0"/>
+  <xacro:arg name="conventional_directions" default="false"/>
+  <xacro:arg name="x_rot_point" default="0"/>
+  <xacro:arg name="y_rot_point" default="0"/>
+  <xacro:arg name="z_rot_point" default="0"/>
+  <xacro:arg name="y_offset" default="0"/>
+  <xacro:arg name="z_offset" default="0"/>
   <xacro:property name="L" value="${float($(arg tool_length)) / 1000.0}"/>
+  <xacro:property name="s" value="-1"/>
+  <xacro:if value="$(arg conventional_directions)">
+    <xacro:property name="s" value="1"/>
+  </xacro:if>
+  <xacro:property name="xr" value="${float($(arg x_rot_point)) / 1000.0}"/>
+  <xacro:property name="yr" value="${float($(arg y_rot_point)) / 1000.0}"/>
+  <xacro:property name="zr" value="${float($(arg z_rot_point)) / 1000.0}"/>
+  <xacro:property name="dy" value="${float($(arg y_offset)) / 1000.0}"/>
+  <xacro:property name="dz" value="${float($(arg z_offset)) / 1000.0}"/>
   <xacro:property name="turns" value="${100 * 2 * pi}"/>
 
   <machtool workpiece_frame="workpiece" tool_frame="tool" default_errors="xyzac-trt/errors-example.yaml" topology="WCAXYFZSt">
@@ -76,8 +104,8 @@
   <joint name="A" type="revolute">
     <parent link="x_table"/>
     <child link="a_trunnion"/>
-    <origin xyz="0 0 0" rpy="0 0 0"/>
-    <axis xyz="1 0 0"/>
+    <origin xyz="${xr} ${yr + dy} ${zr + dz}" rpy="0 0 0"/>
+    <axis xyz="${-s} 0 0"/>
     <limit lower="${-radians(120)}" upper="${radians(120)}" effort="10000" velocity="1.0"/>
   </joint>
   <link name="a_trunnion">
@@ -91,8 +119,8 @@
   <joint name="C" type="revolute">
     <parent link="a_trunnion"/>
     <child link="c_table"/>
-    <origin xyz="0 0 0" rpy="0 0 0"/>
-    <axis xyz="0 0 1"/>
+    <origin xyz="0 ${-dy} ${-dz}" rpy="0 0 0"/>
+    <axis xyz="0 0 ${-s}"/>
     <limit lower="${-turns}" upper="${turns}" effort="10000" velocity="2.0"/>
   </joint>
   <link name="c_table">
@@ -106,7 +134,7 @@
   <joint name="workpiece_mount" type="fixed">
     <parent link="c_table"/>
     <child link="workpiece"/>
-    <origin xyz="0 0 0" rpy="0 0 0"/>
+    <origin xyz="${-xr} ${-yr} ${-zr}" rpy="0 0 0"/>
   </joint>
   <link name="workpiece">
     <visual>

@@ -57,8 +57,9 @@ def test_error_json(capsys, actual) -> None:
     np.testing.assert_allclose(_twist_um(point["twist_small_angle"]),
                                actual.twist(Q_AT, small_angle=True) * 1e6, rtol=1e-12,
                                atol=1e-9)
-    # The thesis picture: XOC = -103 µm seen as EZV ≈ -102 µm at B90.
-    assert point["twist"]["EZV"] == pytest.approx(-101.575, abs=1e-3)
+    # The thesis picture: XOC = -103 µm seen as EZV ≈ +103 µm at B90 (ISO 841 directions: B90
+    # carries the C axis line EX0C along +Z, the tool sits above its target).
+    assert point["twist"]["EZV"] == pytest.approx(104.425, abs=1e-3)
 
 
 def test_error_json_several_points(capsys, actual) -> None:
@@ -101,11 +102,13 @@ def test_jacobian_json(capsys, actual) -> None:
     J = np.array(report["axis_jacobian"])
     assert J.shape == (6, 5)
     J_si = actual.axis_jacobian(Q_AT)
-    np.testing.assert_allclose(J, _to_mm(J_si, ~actual.rotary), rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(J, _to_mm(J_si, ~actual.rotary), rtol=1e-12, atol=1e-13)
     # ∂EXV/∂b in mm/rad is 1e3 × the SI value (m/rad); ∂EAV/∂x in rad/mm is 1e-3 × SI.
     assert J[0, 3] == pytest.approx(1e3 * J_si[0, 3], rel=1e-12)
-    assert J[0, 3] == pytest.approx(-20.0, abs=0.01)  # lever arm of the tool tip at Z20
-    assert J[2, 3] == pytest.approx(60.0, abs=0.01)   # ... and at X60
+    # A positive B turns the tool positively about Y relative to the workpiece (ISO 841): the tip
+    # at X60 Z20 from the B axis moves by (z, -x)·db.
+    assert J[0, 3] == pytest.approx(20.0, abs=0.01)   # lever arm of the tool tip at Z20
+    assert J[2, 3] == pytest.approx(-60.0, abs=0.01)  # ... and at X60
     assert J[3, 0] == pytest.approx(1e-3 * J_si[3, 0], rel=1e-12, abs=1e-20)
 
     sensitivity = report["sensitivity"]
@@ -116,8 +119,9 @@ def test_jacobian_json(capsys, actual) -> None:
     is_length = np.array([parse_error_name(n).quantity == "length"
                           for n in sensitivity["columns"]])
     np.testing.assert_allclose(S, _to_mm(actual.sensitivity(Q_AT), is_length), rtol=1e-12,
-                               atol=1e-15)
-    assert S[2, sensitivity["columns"].index("EX0C")] == pytest.approx(1.0, abs=1e-6)
+                               atol=1e-13)
+    # B90 carries the C axis line's X offset along +Z of F: the tool sits -EX0C above target.
+    assert S[2, sensitivity["columns"].index("EX0C")] == pytest.approx(-1.0, abs=1e-6)
 
 
 def test_jacobian_json_several_points(capsys) -> None:

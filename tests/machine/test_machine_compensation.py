@@ -122,11 +122,12 @@ def test_agrees_with_a_pinv_gauss_newton_loop(machine, axes_sampler, errors_samp
 
 def test_first_order_correction_twist(hu40t, machines_dir) -> None:
     """For small errors the correction moves the tool by about −τv (Eq. 3-15): with XOC alone at
-    B90 the correction is Δz = −EZV."""
+    B90 (EZV = −XOC = +102 µm with the ISO 841 directions) the correction is Δz = −EZV."""
     actual = hu40t.with_errors(ErrorSet(link_errors={"EX0C": -102e-6}))
     q0 = np.array([0.018926, -0.015, 0.201, np.pi / 2, 0.0])
     result = compensate(actual, q0[None])
-    np.testing.assert_allclose(result.correction[0], [0, 0, 102e-6, 0, 0], atol=1e-15)
+    np.testing.assert_allclose(actual.twist(q0), [0, 0, 102e-6, 0, 0, 0], atol=1e-15)
+    np.testing.assert_allclose(result.correction[0], [0, 0, -102e-6, 0, 0], atol=1e-15)
     np.testing.assert_allclose(result.after[0], 0.0, atol=1e-15)
 
 

@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from machtool.ephemeral import EphemeralOptions, MachineSet, ProgramFrame, compensate_program
@@ -51,7 +52,25 @@ def test_chunks_and_workers_change_nothing(name: str, layout: tuple[int, int],
     reference, reference_report = _run(hu40t_set, source, tmp_path, frame)
     output, report = _run(hu40t_set, source, tmp_path, frame, *layout)
     assert output == reference
-    assert report == reference_report
+    _assert_same_report(report, reference_report)
+
+
+def _assert_same_report(report: object, reference: object, where: str = "report") -> None:
+    """Equal structure and text; numbers equal to a few units in the last place [µm, µrad]:
+    numpy's batch kernels (einsum, matmul) may round the last bit differently for stacks of
+    another size, which changes no written digit (the programs above are byte-identical)."""
+    if isinstance(reference, dict):
+        assert isinstance(report, dict) and report.keys() == reference.keys(), where
+        for key in reference:
+            _assert_same_report(report[key], reference[key], f"{where}.{key}")
+    elif isinstance(reference, list):
+        assert isinstance(report, list) and len(report) == len(reference), where
+        for i, (a, b) in enumerate(zip(report, reference, strict=True)):
+            _assert_same_report(a, b, f"{where}[{i}]")
+    elif isinstance(reference, float) and not isinstance(reference, bool):
+        np.testing.assert_allclose(report, reference, rtol=4e-16 * 8, atol=1e-13, err_msg=where)
+    else:
+        assert report == reference, where
 
 
 def test_worker_failure_names_the_line(hu40t_set: MachineSet, tmp_path: Path) -> None:
