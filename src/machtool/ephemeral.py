@@ -181,11 +181,15 @@ class MachineSet:
     Args:
         name: Machine file (path, file name or stem).
         errors: The error set to compensate.
+        xacro_args: Further xacro arguments of the machine file (e.g.
+            ``{"conventional_directions": "true"}``), the same for every tool length.
     """
 
-    def __init__(self, name: str | os.PathLike[str], errors: ErrorSet) -> None:
+    def __init__(self, name: str | os.PathLike[str], errors: ErrorSet,
+                 xacro_args: Mapping[str, str] | None = None) -> None:
         self.name = name
         self.errors = errors
+        self.xacro_args = dict(xacro_args or {})
         self._machines: dict[float | None, Machine] = {}
         self.default = self.get(None)
 
@@ -200,7 +204,8 @@ class MachineSet:
         machine = self._machines.get(key)
         if machine is None:
             description = load_machine_description(
-                self.name, tool_length=None if key is None else key / MM_PER_M)
+                self.name, tool_length=None if key is None else key / MM_PER_M,
+                xacro_args=self.xacro_args)
             machine = Machine(description, self.errors)
             self._machines[key] = machine
         return machine
@@ -783,12 +788,12 @@ def _progress_bar(source: Path, enabled: bool):
 _WORKER: PointCompensator | None = None
 
 
-def _start_worker(name: str, link_errors: dict, error_motions: dict, source: str | None,
-                  options: EphemeralOptions) -> None:
+def _start_worker(name: str, xacro_args: dict, link_errors: dict, error_motions: dict,
+                  source: str | None, options: EphemeralOptions) -> None:
     """Process-pool initializer: build the machines once per worker."""
     global _WORKER
     errors = ErrorSet(link_errors=link_errors, error_motions=error_motions, source=source)
-    _WORKER = PointCompensator(MachineSet(name, errors), options)
+    _WORKER = PointCompensator(MachineSet(name, errors, xacro_args), options)
 
 
 def _run_worker(data: _ChunkInput, detail: bool) -> _ChunkOutput:
@@ -942,8 +947,8 @@ def _pipelined(reader: ProgramReader, known: _KnownAxes, jobs: int, machines: Ma
     n_axes = len(compensator.axis_names)
     with ProcessPoolExecutor(
             max_workers=jobs, initializer=_start_worker,
-            initargs=(str(machines.name), dict(errors.link_errors), dict(errors.error_motions),
-                      errors.source, options)) as pool:
+            initargs=(str(machines.name), machines.xacro_args, dict(errors.link_errors),
+                      dict(errors.error_motions), errors.source, options)) as pool:
         pending: deque = deque()
         for items in reader.batches(options.chunk_blocks, executor=pool):
             chunk, motion, unknown = _split_known(items, known)

@@ -190,3 +190,31 @@ def test_as_a_process() -> None:
     machine = Machine.from_file("hu40t", load_error_file(FIRST))
     np.testing.assert_allclose(_twist_um(report["points"][0]["twist"]),
                                machine.twist(Q_AT) * 1e6, rtol=1e-12, atol=1e-9)
+
+
+def test_xacro_arguments_reach_the_machine(capsys) -> None:
+    """``--xacro-arg conventional_directions=true`` flips the rotary joint axes of xyzbc-trt: the
+    machine at (b, c) is then the default machine at (−b, −c), errors and all."""
+    at, mirrored = "X12 Y-7 Z30 B25 C-40", "X12 Y-7 Z30 B-25 C40"
+    flipped = _json(capsys, ["error", "xyzbc-trt", "--xacro-arg", "conventional_directions=true",
+                             "--at", at])
+    default = _json(capsys, ["error", "xyzbc-trt", "--at", mirrored])
+    a, b = (_twist_um(r["points"][0]["twist"]) for r in (flipped, default))
+    assert np.max(np.abs(a)) > 10.0  # the example errors are seen
+    np.testing.assert_allclose(a, b, rtol=0, atol=1e-9)
+    same = _json(capsys, ["error", "xyzbc-trt", "--xacro-arg", "conventional_directions=false",
+                          "--at", at])
+    assert same == _json(capsys, ["error", "xyzbc-trt", "--at", at])
+
+
+@pytest.mark.parametrize(("option", "message"), [
+    ("colour=red", "xacro argument 'colour' is not declared"),
+    ("tool_length=100", "set by the tool length option"),
+    ("conventional_directions", "expected NAME=VALUE"),
+])
+def test_bad_xacro_argument_is_named(capsys, option: str, message: str) -> None:
+    code, _, err = _run(capsys, ["error", "xyzbc-trt", "--xacro-arg", option, "--at", "X1"])
+    assert code != 0
+    assert message in err
+    if "not declared" in message:
+        assert "conventional_directions" in err and "z_offset" in err  # what would be valid

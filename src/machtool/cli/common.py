@@ -11,7 +11,7 @@ import numpy as np
 
 from machtool.errors.errorset import ErrorSet
 from machtool.errors.io import load_error_file
-from machtool.exceptions import AxisValueError, GcodeError
+from machtool.exceptions import AxisValueError, GcodeError, MachtoolError
 from machtool.gcode import lex_line
 from machtool.machine import Machine, load_machine_description
 from machtool.units import DEG_PER_RAD, MM_PER_M, UM_PER_M, URAD_PER_RAD
@@ -29,13 +29,37 @@ def add_machine_arguments(parser: argparse.ArgumentParser) -> None:
                              "'none' for the error-free machine)")
     parser.add_argument("--tool-length", type=float, metavar="MM",
                         help="tool length [mm] (default: the machine file's)")
+    parser.add_argument("--xacro-arg", dest="xacro_args", action="append", default=None,
+                        metavar="NAME=VALUE",
+                        help="a xacro argument of the machine file, e.g. "
+                             "conventional_directions=true or z_offset=20 [mm] (repeatable)")
+
+
+def xacro_arguments(args: argparse.Namespace) -> dict[str, str]:
+    """``--xacro-arg NAME=VALUE`` options as a mapping.
+
+    Raises:
+        MachtoolError: For an option without ``=``, an empty name, or a name given twice.
+    """
+    mapping: dict[str, str] = {}
+    for item in args.xacro_args or ():
+        name, sep, value = item.partition("=")
+        name = name.strip()
+        if not sep or not name:
+            raise MachtoolError(f"--xacro-arg {item!r}: expected NAME=VALUE, e.g. "
+                                "conventional_directions=true")
+        if name in mapping:
+            raise MachtoolError(f"--xacro-arg {name} given twice")
+        mapping[name] = value.strip()
+    return mapping
 
 
 def load_machine(args: argparse.Namespace) -> Machine:
     """Machine and errors from parsed arguments."""
     name = args.machine_option or args.machine
     tool_length = None if args.tool_length is None else args.tool_length / MM_PER_M
-    description = load_machine_description(name, tool_length=tool_length)
+    description = load_machine_description(name, tool_length=tool_length,
+                                           xacro_args=xacro_arguments(args))
     return Machine(description, load_errors(args.errors, description.default_errors))
 
 

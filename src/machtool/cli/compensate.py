@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from machtool.cli.common import add_machine_arguments, load_errors, twist_dict
+from machtool.cli.common import add_machine_arguments, load_errors, twist_dict, xacro_arguments
 from machtool.ephemeral import (
     EphemeralOptions,
     MachineSet,
@@ -139,9 +139,10 @@ def _options(args: argparse.Namespace, **extra) -> EphemeralOptions:
 
 def _machines(args: argparse.Namespace) -> MachineSet:
     name = args.machine_option or args.machine
-    description = load_machine_description(name)
+    xacro_args = xacro_arguments(args)
+    description = load_machine_description(name, xacro_args=xacro_args)
     errors = load_errors(args.errors, description.default_errors)
-    return MachineSet(name, errors)
+    return MachineSet(name, errors, xacro_args)
 
 
 def run_compensate(args: argparse.Namespace) -> int:

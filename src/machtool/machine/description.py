@@ -193,7 +193,9 @@ def load_machine_description(
         name: Machine path, file name or stem (see :func:`resolve_machine_path`).
         tool_length: Tool length [m]; passed as the xacro argument ``tool_length`` in mm. None
             keeps the file's default.
-        xacro_args: Further xacro arguments.
+        xacro_args: Further xacro arguments declared by the file (``<xacro:arg>``), e.g.
+            ``{"conventional_directions": "true", "z_offset": "20"}`` (values as text, lengths
+            in mm); ``tool_length`` goes through ``tool_length``.
 
     Returns:
         The processed description.
@@ -205,6 +207,13 @@ def load_machine_description(
     path = resolve_machine_path(name)
     mappings = dict(xacro_args or {})
     declared = _xacro_arguments(path)
+    for key in mappings:
+        if key == "tool_length" or key not in declared:
+            valid = ", ".join(sorted(declared - {"tool_length"})) or "(none)"
+            raise MachineDescriptionError(
+                str(path), f"xacro argument {key!r} " + (
+                    "is set by the tool length option" if key == "tool_length"
+                    else "is not declared by the file"), f"one of {valid}")
     if tool_length is not None:
         if not math.isfinite(tool_length) or tool_length < 0:
             raise MachineDescriptionError(str(path), f"tool length {tool_length!r} m",
