@@ -11,6 +11,7 @@ from pathlib import Path
 
 import pytest
 
+from corpus_paths import CORPUS, require
 from machtool.cli.main import main
 from machtool.ephemeral import MachineSet, compensate_program
 from machtool.errors.io import load_error_file
@@ -20,7 +21,6 @@ REPO = Path(__file__).resolve().parents[2]
 MACHINES = REPO / "machines"
 SLOT = MACHINES / "hu40t" / "slot.nc"
 FIRST = MACHINES / "hu40t" / "errors-first.yaml"
-CORPUS = Path(__file__).parents[2].parent / "shared" / "gcode-corpus"
 SPRAYER = CORPUS / "cncsprayer__7997A.NC"
 SUMMARY_WORDS = ("blocks read", "points", "inserted", "before", "after", "iterations", "time")
 
@@ -84,10 +84,8 @@ def test_missing_program(tmp_path: Path, capsys) -> None:
 
 @pytest.fixture
 def sprayer() -> Path:
-    if not SPRAYER.is_file():  # the corpus is a test input (../shared beside the checkout)
-        pytest.fail(f"{SPRAYER} is missing: the tests need ../shared/gcode-corpus",
-                    pytrace=False)
-    return SPRAYER
+    """The Fanuc macro B program of the corpus (a missing file fails the test)."""
+    return require(SPRAYER)
 
 
 def test_unsupported_program(sprayer: Path, tmp_path: Path, capsys) -> None:

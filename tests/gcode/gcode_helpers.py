@@ -1,17 +1,13 @@
-"""Shared helpers of the machtool.gcode tests (imported by the test modules): the corpus and
-small program builders."""
+"""Shared helpers of the machtool.gcode tests (imported by the test modules): the corpus
+(``tests/data/corpus``, see ``tests/corpus_paths.py``) and small program builders."""
 
 from __future__ import annotations
 
 import io
 from collections.abc import Sequence
-from pathlib import Path
 
-import pytest
-
+from corpus_paths import CORPUS, require
 from machtool.gcode import Block, BlockKind, ProgramReader, ProgramWriter, ReaderOptions
-
-CORPUS = Path("/work/shared/gcode-corpus")
 
 BC = ("X", "Y", "Z", "B", "C")
 AC = ("X", "Y", "Z", "A", "C")
@@ -49,8 +45,9 @@ CORPUS_AXES = {
 
 
 def corpus_text(name: str) -> str:
-    """A corpus file as text, every byte kept (CRLF, control bytes, UTF-8)."""
-    with open(CORPUS / name, encoding="utf-8", errors="surrogateescape", newline="") as f:
+    """A corpus file as text, every byte kept (CRLF, control bytes, UTF-8); a missing file
+    fails the test (the corpus is part of the repository, it is never skipped)."""
+    with open(require(CORPUS / name), encoding="utf-8", errors="surrogateescape", newline="") as f:
         return f.read()
 
 
@@ -76,7 +73,3 @@ def write_blocks(blocks: Sequence[Block], axes: Sequence[str] = BC, **writer_kw:
         else:
             writer.copy(b)
     return out.getvalue()
-
-
-#: Skip marker for tests that need the shared corpus.
-needs_corpus = pytest.mark.skipif(not CORPUS.is_dir(), reason="G-code corpus not available")

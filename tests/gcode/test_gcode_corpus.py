@@ -1,4 +1,5 @@
-"""The real programs of /work/shared/gcode-corpus: read fully, or refused at the right line."""
+"""The real programs of tests/data/corpus: read fully, or refused at the right line (a missing
+program fails its test, see ``corpus_text``)."""
 
 from __future__ import annotations
 
@@ -11,15 +12,12 @@ from gcode_helpers import (
     CORPUS_AXES,
     corpus_text,
     motions,
-    needs_corpus,
     read_blocks,
     write_blocks,
 )
 
 from machtool.exceptions import GcodeError, UnsupportedBlockError
 from machtool.gcode import BlockKind, Dialect, FeedMode, Motion, ProgramReader, ReaderOptions
-
-pytestmark = needs_corpus
 
 #: Files read fully with the default options (allow_tcp False).
 READABLE = [

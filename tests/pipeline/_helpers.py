@@ -7,8 +7,9 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
-import pytest
 
+from corpus_paths import CORPUS as CORPUS  # re-exported: the pipeline tests import both here
+from corpus_paths import require as require
 from machtool.errors.errorset import ErrorSet
 from machtool.errors.io import load_error_file
 from machtool.gcode import Block, BlockKind, ProgramReader, ReaderOptions, WriterOptions
@@ -17,8 +18,8 @@ from machtool.machine import load_machine_description
 REPO = Path(__file__).resolve().parents[2]
 MACHINES = REPO / "machines"
 SLOT = MACHINES / "hu40t" / "slot.nc"
-#: The read-only corpus of real programs, beside the repository (``../shared/gcode-corpus``).
-CORPUS = Path(__file__).parents[2].parent / "shared" / "gcode-corpus"
+#: The corpus of real programs, ``tests/data/corpus`` (:data:`corpus_paths.CORPUS`): ``CORPUS``
+#: and ``require`` (a missing corpus file fails the test, it is never skipped) come from there.
 BOAT = CORPUS / "linuxcnc__boat-xyzbc.ngc"
 IMPELLER = CORPUS / "linuxcnc__impeller-7bl-xyzac.ngc"
 #: The default comment of inserted lines.
@@ -97,13 +98,3 @@ def lines_before_known(blocks: Sequence[Block], linear: Sequence[str]) -> list[i
         if missing:
             unknown.append(block.line)
     return unknown
-
-
-def require(path: Path) -> Path:
-    """``path``, which must exist: the shared G-code corpus is part of the test inputs (it lies
-    in ``../shared`` beside the checkout, as in CI). A missing file fails the test, it is never
-    skipped, so that a missing corpus cannot pass for a green run."""
-    if not path.exists():
-        pytest.fail(f"{path} is missing: the tests need ../shared/gcode-corpus beside the "
-                    "checkout", pytrace=False)
-    return path
