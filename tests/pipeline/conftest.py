@@ -23,19 +23,28 @@ def trt_set() -> MachineSet:
 
 
 @pytest.fixture(scope="session")
-def machine_sets(hu40t_set: MachineSet, trt_set: MachineSet) -> dict[str, MachineSet]:
-    """Both bundled machines with their bundled errors, by name."""
-    return {"hu40t": hu40t_set, "xyzac-trt": trt_set}
+def bc_trt_set() -> MachineSet:
+    """xyzbc-trt (LinuxCNC's default directions, zero pivots: the machine of LinuxCNC's B/C
+    demos) with its bundled example error set."""
+    return MachineSet("xyzbc-trt", bundled_errors("xyzbc-trt"))
+
+
+@pytest.fixture(scope="session")
+def machine_sets(hu40t_set: MachineSet, trt_set: MachineSet, bc_trt_set: MachineSet
+                 ) -> dict[str, MachineSet]:
+    """The bundled machines with their bundled errors, by name."""
+    return {"hu40t": hu40t_set, "xyzac-trt": trt_set, "xyzbc-trt": bc_trt_set}
 
 
 @pytest.fixture(scope="session")
 def zero_sets() -> dict[str, MachineSet]:
-    """Both bundled machines without errors, by name."""
-    return {name: MachineSet(name, ErrorSet.zero()) for name in ("hu40t", "xyzac-trt")}
+    """The bundled machines without errors, by name."""
+    return {name: MachineSet(name, ErrorSet.zero())
+            for name in ("hu40t", "xyzac-trt", "xyzbc-trt")}
 
 
 @pytest.fixture(scope="session")
 def corpus():
-    """The corpus folder (skips when it is not beside the checkout)."""
+    """The corpus folder, ``tests/data/corpus`` (fails, never skips, when it is missing)."""
     require(CORPUS)
     return CORPUS

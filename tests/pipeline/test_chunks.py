@@ -14,11 +14,12 @@ from machtool.exceptions import CompensationError
 
 from ._helpers import BOAT, CORPUS, SLOT, require
 
-CASES = {  # name → (program, frame)
-    "slot": (SLOT, ProgramFrame.AXES),
-    "clamp-arcs": (CORPUS / "pygcode__Clamp.nc", ProgramFrame.AXES),
-    "stepblock-g91": (CORPUS / "haasedu__stepblock-steps-o78241.nc", ProgramFrame.AXES),
-    "boat-tcp": (BOAT, ProgramFrame.TCP),
+CASES = {  # name → (program, frame, machine)
+    "slot": (SLOT, ProgramFrame.AXES, "hu40t"),
+    "clamp-arcs": (CORPUS / "pygcode__Clamp.nc", ProgramFrame.AXES, "hu40t"),
+    "stepblock-g91": (CORPUS / "haasedu__stepblock-steps-o78241.nc", ProgramFrame.AXES,
+                      "hu40t"),
+    "boat-tcp": (BOAT, ProgramFrame.TCP, "xyzbc-trt"),  # LinuxCNC's demo on its own machine
 }
 #: (chunk_blocks, jobs): one block per chunk, odd sizes, and two worker processes.
 LAYOUTS = {"slot": [(1, 1), (3, 1), (4, 2)], "clamp-arcs": [(40, 2)],
@@ -46,11 +47,13 @@ def _run(machines: MachineSet, source: Path, folder: Path, frame: ProgramFrame,
                          [pytest.param(name, layout, id=f"{name}-chunk{layout[0]}-jobs{layout[1]}")
                           for name, layouts in LAYOUTS.items() for layout in layouts])
 def test_chunks_and_workers_change_nothing(name: str, layout: tuple[int, int],
-                                           hu40t_set: MachineSet, tmp_path: Path) -> None:
-    source, frame = CASES[name]
+                                           machine_sets: dict[str, MachineSet],
+                                           tmp_path: Path) -> None:
+    source, frame, machine = CASES[name]
     require(source)
-    reference, reference_report = _run(hu40t_set, source, tmp_path, frame)
-    output, report = _run(hu40t_set, source, tmp_path, frame, *layout)
+    machines = machine_sets[machine]
+    reference, reference_report = _run(machines, source, tmp_path, frame)
+    output, report = _run(machines, source, tmp_path, frame, *layout)
     assert output == reference
     _assert_same_report(report, reference_report)
 

@@ -3,7 +3,8 @@
 A program is either compensated (the output keeps every line that moves nothing, byte for byte
 and in order, and holds no NaN/inf) or refused with a :class:`MachtoolError` naming a line that
 really holds the quoted text. No other exception, no output file after a refusal. A C programs
-run on xyzac-trt, every other program (B C, three-axis) on hu40t.
+run on xyzac-trt, LinuxCNC's B C programs on xyzbc-trt (their own machine), every other program
+(other B C, A B, three-axis) on hu40t.
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ from pathlib import Path
 
 import pytest
 
+from corpus_paths import NOT_PROGRAMS
 from machtool.ephemeral import MachineSet, compensate_program
 from machtool.exceptions import CompensationError, GcodeError, MachtoolError
 from machtool.gcode import BlockKind
@@ -24,14 +26,28 @@ NOT_FINITE = re.compile(r"(?i)(?<![a-z])[a-z]?\s*[-+]?\s*(?:nan|inf(?:inity)?)(?
 
 
 def _corpus_files() -> list[str]:
+    """The programs of the corpus folder (not SOURCES.md, LICENSES.md, licenses/). Without the
+    folder, one placeholder name, so that test_corpus_program fails on its ``corpus`` fixture
+    instead of being skipped for an empty parameter set."""
     if not CORPUS.is_dir():
-        return []
-    return sorted(p.name for p in CORPUS.iterdir() if p.is_file() and p.name != "SOURCES.md")
+        return ["(corpus missing)"]
+    return sorted(p.name for p in CORPUS.iterdir() if p.is_file() and p.name not in NOT_PROGRAMS)
+
+
+def _machine_for(name: str, rotary: set[str]) -> str:
+    """The machine of a corpus program with these rotary axis letters: an A axis and no B axis
+    (A C, and A alone) on xyzac-trt, LinuxCNC's B C programs (``linuxcnc__*``) on xyzbc-trt,
+    the others (other B C, A B, three-axis) on hu40t."""
+    if "A" in rotary and "B" not in rotary:
+        return "xyzac-trt"
+    if name.startswith("linuxcnc__") and rotary == {"B", "C"}:
+        return "xyzbc-trt"
+    return "hu40t"
 
 
 def _machine_of_file() -> dict[str, str]:
-    """Machine per corpus file from the 'rotary' column of SOURCES.md: programs with an A axis
-    and no B axis (A C, and A alone) on xyzac-trt, the others (B C, A B, three-axis) on hu40t."""
+    """Machine per corpus file from the 'rotary' column of SOURCES.md (see
+    :func:`_machine_for`)."""
     table: dict[str, str] = {}
     sources = CORPUS / "SOURCES.md"
     if not sources.is_file():
@@ -40,8 +56,7 @@ def _machine_of_file() -> dict[str, str]:
         match = re.match(r"\|\s*`([^`]+)`\s*\|[^|]*\|[^|]*\|([^|]*)\|", row)
         if match:
             rotary = set(re.findall(r"\b[ABC]\b", match.group(2)))
-            table[match.group(1)] = "xyzac-trt" if "A" in rotary and "B" not in rotary \
-                else "hu40t"
+            table[match.group(1)] = _machine_for(match.group(1), rotary)
     return table
 
 
@@ -55,7 +70,11 @@ def test_corpus_is_there(corpus: Path) -> None:
     assert set(FILES) == set(MACHINE_OF)
     assert MACHINE_OF["linuxcnc__impeller-7bl-xyzac.ngc"] == "xyzac-trt"
     assert MACHINE_OF["linuxcnc__xyzac_switchkins_test_2.ngc"] == "xyzac-trt"
-    assert MACHINE_OF["linuxcnc__boat-xyzbc.ngc"] == "hu40t"
+    assert MACHINE_OF["linuxcnc__boat-xyzbc.ngc"] == "xyzbc-trt"
+    assert MACHINE_OF["linuxcnc__test-xyzbc.ngc"] == "xyzbc-trt"
+    assert MACHINE_OF["linuxcnc__5axisgui.ngc"] == "xyzbc-trt"  # B C (+W)
+    assert MACHINE_OF["linuxcnc__xyzab-tdr-demo.ngc"] == "hu40t"  # A B
+    assert sorted(MACHINE_OF.values()).count("xyzbc-trt") == 3
     assert MACHINE_OF["pygcode__Clamp.nc"] == "hu40t"
     for name in FILES:  # the output check below must not be fooled by the inputs
         assert not NOT_FINITE.search((corpus / name).read_bytes().decode("latin-1")), name

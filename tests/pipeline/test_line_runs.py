@@ -141,8 +141,10 @@ def test_corpus_program_with_and_without_runs(name: str, corpus: Path,
 
 def test_tcp_demos_are_compensated(corpus: Path, machine_sets: dict[str, MachineSet],
                                    tmp_path: Path) -> None:
-    """The TCP demos really are compensated (not refused) in the comparison above."""
-    for source, machine in ((BOAT, "hu40t"), (IMPELLER, "xyzac-trt")):
+    """The TCP demos really are compensated (not refused) in the comparison above, each on its
+    own LinuxCNC machine."""
+    for source, machine in ((BOAT, "xyzbc-trt"), (IMPELLER, "xyzac-trt")):
+        assert MACHINE_OF[source.name] == machine
         result = _compensate(machine_sets[machine], require(source), tmp_path,
                              EphemeralOptions(program_frame=ProgramFrame.TCP), "tcp", False)
         assert result[0] != "error", result
@@ -283,7 +285,7 @@ def _fine_lengths(machine, start: np.ndarray, end: np.ndarray, chords: int = 200
     return out
 
 
-@pytest.mark.parametrize("machine_name", ["hu40t", "xyzac-trt"])
+@pytest.mark.parametrize("machine_name", ["hu40t", "xyzac-trt", "xyzbc-trt"])
 @pytest.mark.parametrize("tool_length", [None, 250.0])
 def test_length_bounds_are_upper_bounds(machine_name: str, tool_length: float | None,
                                         machine_sets: dict[str, MachineSet]) -> None:
@@ -309,7 +311,7 @@ def test_length_bounds_are_upper_bounds(machine_name: str, tool_length: float | 
     assert np.count_nonzero(big_turn) >= 5
 
 
-@pytest.mark.parametrize("machine_name", ["hu40t", "xyzac-trt"])
+@pytest.mark.parametrize("machine_name", ["hu40t", "xyzac-trt", "xyzbc-trt"])
 def test_path_lengths_skip_below(machine_name: str, machine_sets: dict[str, MachineSet]
                                  ) -> None:
     machines = machine_sets[machine_name]

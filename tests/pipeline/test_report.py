@@ -23,19 +23,19 @@ X25. Y12. C20.
 G90 X-5. Y-5. B40.
 M30
 """
-CASES = {  # name → (program text or path, frame)
-    "slot": (SLOT, ProgramFrame.AXES),
-    "incremental": (INCREMENTAL, ProgramFrame.AXES),
-    "boat-tcp": (BOAT, ProgramFrame.TCP),
+CASES = {  # name → (program text or path, frame, machine)
+    "slot": (SLOT, ProgramFrame.AXES, "hu40t"),
+    "incremental": (INCREMENTAL, ProgramFrame.AXES, "hu40t"),
+    "boat-tcp": (BOAT, ProgramFrame.TCP, "xyzbc-trt"),  # LinuxCNC's demo on its own machine
 }
 
 
 @pytest.fixture(scope="module")
-def reports(hu40t_set: MachineSet, tmp_path_factory) -> dict:
+def reports(machine_sets: dict[str, MachineSet], tmp_path_factory) -> dict:
     """name → (source, output, report document, summary)."""
     folder = tmp_path_factory.mktemp("report")
     out = {}
-    for name, (program, frame) in CASES.items():
+    for name, (program, frame, machine) in CASES.items():
         if isinstance(program, str):
             source = folder / f"{name}.nc"
             source.write_text(program, encoding="utf-8")
@@ -43,7 +43,7 @@ def reports(hu40t_set: MachineSet, tmp_path_factory) -> dict:
             source = program
         require(source)
         output, report = folder / f"{name}.comp.nc", folder / f"{name}.json"
-        summary = compensate_program(hu40t_set, source, output,
+        summary = compensate_program(machine_sets[machine], source, output,
                                      EphemeralOptions(program_frame=frame), report=report,
                                      progress=False)
         out[name] = (source, output, json.loads(report.read_text(encoding="utf-8")), summary)
@@ -55,14 +55,14 @@ def _case(reports: dict, name: str):
 
 
 @pytest.mark.parametrize("name", CASES)
-def test_layout(name: str, reports: dict, hu40t_set: MachineSet) -> None:
+def test_layout(name: str, reports: dict, machine_sets: dict[str, MachineSet]) -> None:
     _, _, document, summary = _case(reports, name)
     assert document["units"]["length"] == "um"
     assert document["units"]["angle"] == "urad"
     assert document["summary"] == json.loads(json.dumps(summary.as_dict()))
     points = document["points"]
     assert len(points) == summary.points > 0
-    axes = set(hu40t_set.default.axis_names)
+    axes = set(machine_sets[CASES[name][2]].default.axis_names)
     for point in points:
         assert {"line", "inserted", "nominal", "compensated", "before", "after",
                 "iterations"} <= set(point)
@@ -86,12 +86,12 @@ def _vectors(points: list[dict], key: str, axes: tuple[str, ...]) -> np.ndarray:
 
 @pytest.mark.parametrize("name", CASES)
 def test_nominal_points_lie_on_the_moves(name: str, reports: dict,
-                                         hu40t_set: MachineSet) -> None:
+                                         machine_sets: dict[str, MachineSet]) -> None:
     """Inserted points are on the straight line (axis space; program space for TCP) from the
     previous block's end to the block's end; end points are the block's end (1e-9)."""
     source, _, document, _ = _case(reports, name)
-    frame = CASES[name][1]
-    axes = hu40t_set.default.axis_names
+    _, frame, machine = CASES[name]
+    axes = machine_sets[machine].default.axis_names
     reader = ReaderOptions(allow_tcp=frame is ProgramFrame.TCP)
     blocks = {b.line: b for b in motion_blocks(source, axes, reader)}
     key = "program_nominal" if frame is ProgramFrame.TCP else "nominal"
@@ -115,13 +115,13 @@ def test_nominal_points_lie_on_the_moves(name: str, reports: dict,
 
 @pytest.mark.parametrize("name", CASES)
 def test_corrections_are_what_was_written(name: str, reports: dict,
-                                          hu40t_set: MachineSet) -> None:
+                                          machine_sets: dict[str, MachineSet]) -> None:
     """``compensated − nominal`` is the change of the written values (within the output
     resolution): re-reading the output gives the report's compensated values."""
     source, output, document, summary = _case(reports, name)
-    frame = CASES[name][1]
+    _, frame, machine_name = CASES[name]
     tcp = frame is ProgramFrame.TCP
-    machine = hu40t_set.default
+    machine = machine_sets[machine_name].default
     axes = machine.axis_names
     reader = ReaderOptions(allow_tcp=tcp)
     unknown = {line for line, _ in summary.passthrough}

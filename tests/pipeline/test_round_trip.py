@@ -26,20 +26,20 @@ from ._helpers import (
 NO_SPLIT = EphemeralOptions(max_segment=0.0)
 NO_SPLIT_TCP = EphemeralOptions(max_segment=0.0, program_frame=ProgramFrame.TCP)
 
-BYTE_IDENTICAL = [
-    pytest.param(SLOT, NO_SPLIT, id="slot"),
-    pytest.param(BOAT, NO_SPLIT_TCP, id="boat-tcp"),
+BYTE_IDENTICAL = [  # (program, options, machine); the boat on its own LinuxCNC machine
+    pytest.param(SLOT, NO_SPLIT, "hu40t", id="slot"),
+    pytest.param(BOAT, NO_SPLIT_TCP, "xyzbc-trt", id="boat-tcp"),
     pytest.param(
-        CORPUS / "camotics__vcarve.ngc", NO_SPLIT, id="vcarve"),
+        CORPUS / "camotics__vcarve.ngc", NO_SPLIT, "hu40t", id="vcarve"),
 ]
 
 
-@pytest.mark.parametrize(("source", "options"), BYTE_IDENTICAL)
-def test_zero_errors_give_the_input(source: Path, options: EphemeralOptions,
+@pytest.mark.parametrize(("source", "options", "machine"), BYTE_IDENTICAL)
+def test_zero_errors_give_the_input(source: Path, options: EphemeralOptions, machine: str,
                                     zero_sets: dict[str, MachineSet], tmp_path: Path) -> None:
     require(source)
     output = tmp_path / "out.nc"
-    summary = compensate_program(zero_sets["hu40t"], source, output, options, progress=False)
+    summary = compensate_program(zero_sets[machine], source, output, options, progress=False)
     assert summary.points > 0
     assert summary.max_before_length < 1e-15  # round-off of the TCP kinematics only
     before, after = raw_lines(source), raw_lines(output)
@@ -172,13 +172,13 @@ def test_inch_twin(hu40t_set: MachineSet, tmp_path: Path) -> None:
 
 def test_zero_errors_with_splitting_tcp(zero_sets: dict[str, MachineSet],
                                        tmp_path: Path) -> None:
-    """The boat with zero errors and the default splitting (TCP frame): lines are inserted, but
-    every original line still ends where it did."""
+    """The boat with zero errors and the default splitting (TCP frame) on xyzbc-trt: lines are
+    inserted, but every original line still ends where it did."""
     require(BOAT)
     output = tmp_path / "boat.ngc"
-    compensate_program(zero_sets["hu40t"], BOAT, output,
+    compensate_program(zero_sets["xyzbc-trt"], BOAT, output,
                        EphemeralOptions(program_frame=ProgramFrame.TCP), progress=False)
-    axes = zero_sets["hu40t"].default.axis_names
+    axes = zero_sets["xyzbc-trt"].default.axis_names
     reader = ReaderOptions(allow_tcp=True)
     original = motion_blocks(BOAT, axes, reader)
     everything = motion_blocks(output, axes, reader)

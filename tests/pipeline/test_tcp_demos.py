@@ -1,5 +1,7 @@
 """The two LinuxCNC TCP demos (M428: X Y Z are the tool tip in the workpiece frame) with
-``--program-frame tcp``: boat-xyzbc on hu40t, impeller-7bl-xyzac on xyzac-trt (SPEC §6)."""
+``--program-frame tcp``, each on its own LinuxCNC machine (default directions, zero pivots, as
+in LinuxCNC's sim configurations): boat-xyzbc on xyzbc-trt, impeller-7bl-xyzac on xyzac-trt
+(SPEC §6)."""
 
 from __future__ import annotations
 
@@ -24,7 +26,7 @@ from ._helpers import (
 )
 
 #: (program, machine, motion blocks before every linear axis is known).
-DEMOS = {"boat": (BOAT, "hu40t", 1), "impeller": (IMPELLER, "xyzac-trt", 0)}
+DEMOS = {"boat": (BOAT, "xyzbc-trt", 1), "impeller": (IMPELLER, "xyzac-trt", 0)}
 
 
 @pytest.fixture(scope="module")

@@ -24,7 +24,7 @@ from ._helpers import BOAT, FINE, IMPELLER, SLOT, bundled_errors, motion_points,
 
 PROGRAMS = {  # name → (program, machine, frame, motion blocks written unchanged)
     "slot": (SLOT, "hu40t", ProgramFrame.AXES, 2),
-    "boat": (BOAT, "hu40t", ProgramFrame.TCP, 1),
+    "boat": (BOAT, "xyzbc-trt", ProgramFrame.TCP, 1),  # LinuxCNC's demo on its own machine
     "impeller": (IMPELLER, "xyzac-trt", ProgramFrame.TCP, 0),
 }
 #: Seeded random error sets: (seed, length scale [m], angle scale [rad]).
