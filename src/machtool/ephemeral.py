@@ -927,11 +927,15 @@ def _split_known(chunk: list[Block | LineRun], known: _KnownAxes
             continue
         for block in item.blocks() if isinstance(item, LineRun) else (item,):
             items.append(block)
-            if block.kind is kind:
-                if known.known(block):
-                    motion.append(block)
-                else:
-                    unknown.append(block.line)
+            if block.kind is not kind:
+                continue
+            if not known.known(block) or len(block.points) > 1:
+                # Pose still unknown, or an arc from a start the program never stated.
+                unknown.append(block.line)
+            else:
+                # The block that makes the pose known starts from an unknown pose: only its
+                # end point is compensated, never points interpolated from the reader's zeros.
+                motion.append(replace(block, start=block.points[-1]))
     return items, motion, frozenset(unknown)
 
 

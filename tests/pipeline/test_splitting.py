@@ -97,3 +97,31 @@ def test_rapid_moves_are_never_split(hu40t_set: MachineSet, tmp_path: Path) -> N
     # The G1 at B60 C200: the tool tip path relative to the workpiece is 600 mm.
     assert per_line[5] == 600
     assert summary.inserted == 599
+
+
+def test_the_move_that_makes_the_pose_known_is_not_split(hu40t_set: MachineSet,
+                                                         tmp_path: Path) -> None:
+    """A program whose first move commands every axis (the thesis's cone, Fig. 5-8, starts so)
+    moves from a pose the program never stated: its end point is compensated, but no point is
+    interpolated from the reader's zeros (which would be a move nobody programmed). An arc from
+    such a start is written unchanged and reported."""
+    source = tmp_path / "first.nc"
+    source.write_text("G21 G90 G94\n"
+                      "N59 G1 X-33.679 Y37.823 Z171.866 B54.303 C23.051 F2636.311;\n"
+                      "N60 X-34.719 Y39.788 Z171.483 B54.467 C22.533 F2109.089;\n"
+                      "G1 X0 Y0 Z50\n"
+                      "G1 X-40 Y0 Z50 B0 C0\n", encoding="utf-8")
+    output, report = tmp_path / "first.comp.nc", tmp_path / "first.json"
+    summary = compensate_program(hu40t_set, source, output, report=report, progress=False)
+    points = json.loads(report.read_text())["points"]
+    assert summary.passthrough == []
+    assert [p["line"] for p in points if not p["inserted"]] == [2, 3, 4, 5]
+    # Only the 55 mm move of line 5 (X0 → X-40 at Z50 with B54.5 → B0) is split.
+    assert {p["line"] for p in points if p["inserted"]} == {4, 5}
+    assert len(text_lines(output)) == 5 + summary.inserted
+    assert text_lines(output)[1].startswith("N59 G1 X-33.7")  # compensated, not split
+    arc = tmp_path / "arc.nc"
+    arc.write_text("G21 G90\nG2 X10 Y0 Z5 I5 J0 F100\nG1 X20\n", encoding="utf-8")
+    summary = compensate_program(hu40t_set, arc, tmp_path / "arc.comp.nc", progress=False)
+    assert [line for line, _ in summary.passthrough] == [2]
+    assert text_lines(tmp_path / "arc.comp.nc")[1] == "G2 X10 Y0 Z5 I5 J0 F100\n"
