@@ -203,10 +203,11 @@ def test_inch_arc() -> None:
 
 
 def test_radius_mismatch_is_an_error() -> None:
+    # The end 0.099 mm off the circle of radius 5: beyond LinuxCNC's 0.0283 mm and 0.1 %.
     with pytest.raises(GcodeError, match="differ by") as info:
-        read_blocks("G0 X0 Y0\nG2 X10 Y0.5 I5 J0\n", BC)
+        read_blocks("G0 X0 Y0\nG2 X10 Y1 I5 J0\n", BC)
     assert info.value.line == 2 and not isinstance(info.value, UnsupportedBlockError)
-    # Within 0.002 mm: a spiral, every point between the two radii.
+    # Within the tolerance: a spiral, every point between the two radii.
     b = arc_block("G0 X0 Y0\nG2 X10 Y0.0015 I5 J0\n")
     for p in b.points:
         assert 5.0 - 1e-9 <= math.hypot(p[0] - 5, p[1]) <= math.hypot(5, 0.0015) + 1e-9

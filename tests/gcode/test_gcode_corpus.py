@@ -23,6 +23,7 @@ from machtool.gcode import BlockKind, Dialect, FeedMode, Motion, ProgramReader, 
 READABLE = [
     "camotics__vcarve.ngc",
     "cncjs__spaces.gcode",
+    "cncsprayer__fusion-inch.nc",
     "haasedu__stepblock-steps-o78241.nc",
     "linuxcnc__tort-sam-mach3.ngc",
     "pygcode__Clamp.nc",
@@ -34,11 +35,12 @@ READABLE = [
     "ugs__no_spaces.gcode",
 ]
 TCP_DEMOS = ["linuxcnc__boat-xyzbc.ngc", "linuxcnc__impeller-7bl-xyzac.ngc"]
+#: Lines of readable files that are UNKNOWN by design (G28/G30 reference returns).
+PASSED_BY_DESIGN = {"cncsprayer__fusion-inch.nc": [9, 47, 49]}
 
 #: Files refused with allow_tcp False: (line, a word the reason must contain).
 REFUSED = {
     "cncsprayer__7997A.NC": (4, "macro"),
-    "cncsprayer__fusion-inch.nc": (9, "G28"),
     "donpayne__gauge_tool_o1011.cnc": (24, "M98"),
     "donpayne__gauge_tool_o1012.cnc": (7, "G41"),
     "donpayne__turners_cube_o3001.cnc": (45, "G41"),
@@ -68,6 +70,8 @@ def test_corpus_file_read_or_refused_at_its_line(name: str) -> None:
         assert len(blocks) == len(text.splitlines(keepends=True))
         assert [b.line for b in blocks] == list(range(1, len(blocks) + 1))
         assert "".join(b.raw for b in blocks) == text
+        unknown = [b.line for b in blocks if b.kind is BlockKind.UNKNOWN]
+        assert unknown == PASSED_BY_DESIGN.get(name, [])
         return
     line, word = REFUSED[name]
     with pytest.raises(GcodeError) as info:
@@ -106,7 +110,7 @@ def test_passthrough_reads_everything_and_round_trips(name: str) -> None:
     blocks = read_blocks(text, axes, passthrough_unknown=True)
     assert len(blocks) == len(text.splitlines(keepends=True))
     unknown = [b for b in blocks if b.kind is BlockKind.UNKNOWN]
-    assert bool(unknown) == (name in REFUSED)
+    assert bool(unknown) == (name in REFUSED or name in PASSED_BY_DESIGN)
     for b in unknown:
         assert b.reason
         assert b.points == ()

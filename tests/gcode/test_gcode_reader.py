@@ -219,13 +219,10 @@ def test_cutter_compensation() -> None:
         ("G53.6", "G53.6"),
         ("G10 L2 P1 X0", "G10"),
         ("G92 X0", "G92"),
-        ("G28 G91 Z0.", "G28"),
-        ("G30", "G30"),
         ("G38.2 Z-10 F100", "probing"),
         ("G5.1 X1 I1 J1", "spline"),
         ("G5 X1 I1 J1 P1 Q1", "spline"),
         ("G7", "G7"),
-        ("G8", "G8"),
         ("G1 W5", r"axis W is not an axis of this machine \(machine axes: X Y Z B C\)"),
         ("G1 A5", "machine axes: X Y Z B C"),
         ("G1 U1 V1", "axis U"),
@@ -298,10 +295,10 @@ def test_tcp_m_mode_survives_g49() -> None:
 
 
 def test_passthrough_infers_literal_modes() -> None:
-    blocks = read_blocks("G0 X1 Y1 Z1\nG28 G91 Z0.\nX1\n", passthrough_unknown=True)
+    blocks = read_blocks("G0 X1 Y1 Z1\nG92 G91 Z0.\nX1\n", passthrough_unknown=True)
     assert blocks[1].kind is BlockKind.UNKNOWN
     assert blocks[1].incremental  # G91 was applied
-    # Z went home (unknown): the next block is passed through as well.
+    # Z was offset (unknown): the next block is passed through as well.
     assert blocks[2].kind is BlockKind.UNKNOWN and "axis Z" in blocks[2].reason
 
 

@@ -26,6 +26,7 @@ from machtool.gcode import (
     ProgramWriter,
     ReaderOptions,
     WriterOptions,
+    lex_line,
 )
 from machtool.gcode.runs import MIN_RUN, LineRun, scan_lines
 
@@ -216,12 +217,14 @@ def program(draw, axes: Sequence[str] = BC) -> str:
     text = draw(
         st.sampled_from(["G1 F100\n", "G1 F100\n", "G0\n", "G21 G90 G94 G1\n", "G93 G1 F2\n", ""])
     )
+    g93 = text.startswith("G93")
     for _ in range(draw(st.integers(1, 8))):
         if draw(st.integers(0, 2)):
             count = draw(st.sampled_from([1, 5, 31, 32, 33, 40, 70, 120]))
             odd = draw(st.integers(0, 5)) == 0  # now and then a lone-CR line inside
             endings = ("\n",) * 30 + ("\r\n", "\r") if odd else ("\n", "\n", "\r\n")
-            text += draw(simple_lines(axes, count, endings))
+            lines = draw(simple_lines(axes, count, endings))
+            text += with_feed(lines) if g93 and draw(st.integers(0, 3)) else lines
         else:
             text += draw(st.sampled_from(others)) + draw(st.sampled_from(["\n", "\r\n", "\r"]))
     if draw(st.integers(0, 3)) == 0:
@@ -300,6 +303,28 @@ def test_simple_programs_are_runs(case: tuple[int, str], size: int) -> None:
         assert runs == 0
 
 
+def with_feed(text: str, feed: str = "F2.") -> str:
+    """``text`` with an F word added to every line that has none, and F0 words set to ``feed``
+    (G93 needs an F greater than 0 on every feed move)."""
+    out = []
+    for line in text.splitlines(keepends=True):
+        body = line.rstrip("\r\n")
+        if body.strip() and "F" not in body:
+            body += " " + feed
+        else:
+            try:
+                lx = lex_line(body)
+            except MachtoolError:
+                lx = None
+            if lx is not None and lx.letters:
+                for i, (letter, num) in enumerate(zip(lx.letters, lx.numbers, strict=True)):
+                    if letter == "F" and float(num.replace(" ", "")) == 0.0:
+                        lx.segs[2 * i + 1] = feed
+                body = "".join(lx.segs)
+        out.append(body + line[len(line.rstrip("\r\n")):])
+    return "".join(out)
+
+
 def _burst(n: int, first: int = 0, ending: str = "\n") -> str:
     return "".join(
         f"X{i * 0.5:.3f} Y-{i:.4f} Z{100 + i}. B{i % 90}.5 C-{i * 1.25:.5f}{ending}"
@@ -335,7 +360,13 @@ def _burst(n: int, first: int = 0, ending: str = "\n") -> str:
             [(23, 40)],
             id="lone-cr",
         ),
-        pytest.param("G93 G1 F2.\n" + _burst(40), 1000, [(2, 40)], id="g93"),
+        pytest.param("G93 G1 F2.\n" + with_feed(_burst(40)), 1000, [(2, 40)], id="g93"),
+        pytest.param(
+            "G93 G1 F2.\n" + with_feed(_burst(20)) + _burst(1, 20) + with_feed(_burst(40, 21)),
+            1000,
+            None,
+            id="g93-line-without-f-error",
+        ),
         pytest.param("G2 X0 Y0 I1 J0\n" + _burst(40), 1000, None, id="after-arc-error"),
     ],
 )
@@ -635,9 +666,10 @@ def writer_case(draw):
         )
     )
     text = preamble
+    feed = with_feed if preamble.startswith("G93") else str  # G93: F on every feed move
     for _ in range(draw(st.integers(1, 4))):
-        text += draw(simple_lines(BC, draw(st.sampled_from([32, 40, 64]))))
-        text += draw(st.sampled_from(SIMPLE_OTHERS))
+        text += feed(draw(simple_lines(BC, draw(st.sampled_from([32, 40, 64])))))
+        text += feed(draw(st.sampled_from(SIMPLE_OTHERS)))
     options = WriterOptions(
         length_decimals=draw(st.sampled_from([4, 4, 3, 6, 1, 0])),
         angle_decimals=draw(st.sampled_from([5, 5, 3, 8, 0])),

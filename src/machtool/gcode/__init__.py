@@ -19,6 +19,7 @@ Example::
 from machtool.gcode.arcs import (
     DEFAULT_RADIUS_TOLERANCE,
     DEFAULT_RELATIVE_RADIUS_TOLERANCE,
+    allowed_radius_difference,
     arc_centre_from_radius,
     linearise_arc,
     segments_for_tolerance,
@@ -46,6 +47,7 @@ __all__ = [
     "ProgramWriter",
     "ReaderOptions",
     "WriterOptions",
+    "allowed_radius_difference",
     "arc_centre_from_radius",
     "format_number",
     "guess_dialect",

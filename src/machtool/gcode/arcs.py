@@ -10,10 +10,15 @@ All other axes (the helix axis along the normal, rotary axes) move linearly with
 
 Radius tolerance: the distances from the centre to the start and to the end may differ by rounding
 in the program; the arc is then a spiral whose radius changes linearly with the angle (as LinuxCNC
-and most controls do). They may differ by at most ``max(radius_tolerance, relative_tolerance *
-radius)`` (defaults 0.002 mm and 1e-4, the larger of the two applies), otherwise the block is a
-:class:`~machtool.exceptions.GcodeError`. The same tolerance lets an R-form chord exceed ``2 |R|``
-(read as a half circle).
+and most controls do). machtool accepts what LinuxCNC's interpreter accepts (``arc_data_ijk`` in
+rs274ngc's ``interp_arc.cc``): a difference ``d`` of the two radii up to ``radius_tolerance``
+(LinuxCNC's ``CENTER_ARC_RADIUS_TOLERANCE``: 2·0.01·√2 mm under G21, 2·0.001·√2 in under G20,
+so that end points and centres rounded to 0.01 mm or 0.001 in pass), or larger but at most 100
+times that when ``d`` is at most ``relative_tolerance`` (LinuxCNC's
+``SPIRAL_RELATIVE_TOLERANCE``, 0.001) of the larger radius; beyond, the block is a
+:class:`~machtool.exceptions.GcodeError` that gives ``d``. An R-form chord may exceed ``2 |R|``
+by twice an R tolerance (``max(0.002 mm, 1e-4 |R|)``, 0.0002 in under G20; read as a half
+circle).
 """
 
 from __future__ import annotations
@@ -26,16 +31,32 @@ from machtool.exceptions import GcodeError
 __all__ = [
     "DEFAULT_RADIUS_TOLERANCE",
     "DEFAULT_RELATIVE_RADIUS_TOLERANCE",
+    "INCH_RADIUS_TOLERANCE",
+    "INCH_R_TOLERANCE",
     "MAX_ARC_SEGMENTS",
+    "R_RELATIVE_TOLERANCE",
+    "R_TOLERANCE",
+    "allowed_radius_difference",
     "arc_centre_from_radius",
     "linearise_arc",
     "segments_for_tolerance",
 ]
 
-#: Default absolute tolerance on the start/end radius difference [mm].
-DEFAULT_RADIUS_TOLERANCE = 0.002
-#: Default relative tolerance on the start/end radius difference [-].
-DEFAULT_RELATIVE_RADIUS_TOLERANCE = 1e-4
+#: Default absolute tolerance on the start/end radius difference [mm]: LinuxCNC's
+#: ``CENTER_ARC_RADIUS_TOLERANCE_MM`` (2·0.01·√2 mm).
+DEFAULT_RADIUS_TOLERANCE = 2 * 0.01 * math.sqrt(2.0)
+#: The same under G20 [mm]: LinuxCNC's ``CENTER_ARC_RADIUS_TOLERANCE_INCH`` (2·0.001·√2 in).
+INCH_RADIUS_TOLERANCE = 2 * 0.001 * math.sqrt(2.0) * 25.4
+#: Default relative tolerance on the start/end radius difference [-]: LinuxCNC's
+#: ``SPIRAL_RELATIVE_TOLERANCE``, applied up to 100 times the absolute tolerance.
+DEFAULT_RELATIVE_RADIUS_TOLERANCE = 1e-3
+#: How much half the chord of an R-form arc may exceed ``|R|`` [mm] (0.0002 in under G20), or
+#: :data:`R_RELATIVE_TOLERANCE` of ``|R|`` if more.
+R_TOLERANCE = 0.002
+#: The same under G20 [mm].
+INCH_R_TOLERANCE = 0.0002 * 25.4
+#: Relative tolerance of an R-form chord [-].
+R_RELATIVE_TOLERANCE = 1e-4
 #: Most chords one arc may be cut into (guards against absurd tolerances).
 MAX_ARC_SEGMENTS = 100_000
 #: Start and end closer than this in the plane [mm] make an I J K arc a full circle.
@@ -62,14 +83,30 @@ def segments_for_tolerance(radius: float, sweep: float, tolerance: float) -> int
     return max(1, math.ceil(abs(sweep) / step - 1e-9))
 
 
+def allowed_radius_difference(
+    radius: float, radius_tolerance: float, relative_tolerance: float
+) -> float:
+    """Largest accepted difference of an arc's start and end radius (LinuxCNC's rule).
+
+    Args:
+        radius: The larger of the two radii [mm].
+        radius_tolerance: Absolute tolerance [mm].
+        relative_tolerance: Relative tolerance [-], applied up to 100 × ``radius_tolerance``.
+
+    Returns:
+        ``max(radius_tolerance, min(relative_tolerance · radius, 100 · radius_tolerance))`` [mm].
+    """
+    return max(radius_tolerance, min(relative_tolerance * radius, 100.0 * radius_tolerance))
+
+
 def arc_centre_from_radius(
     start: tuple[float, float],
     end: tuple[float, float],
     radius: float,
     clockwise: bool,
     *,
-    radius_tolerance: float = DEFAULT_RADIUS_TOLERANCE,
-    relative_tolerance: float = DEFAULT_RELATIVE_RADIUS_TOLERANCE,
+    radius_tolerance: float = R_TOLERANCE,
+    relative_tolerance: float = R_RELATIVE_TOLERANCE,
     file: str = "<arc>",
     line: int = 0,
     text: str = "",
@@ -155,8 +192,9 @@ def linearise_arc(
         clockwise: G2 (True) or G3 (False).
         tolerance: Largest chord sagitta [mm].
         turns: Number of turns (LinuxCNC ``P``), at least 1.
-        radius_tolerance: Largest start/end radius difference [mm].
-        relative_tolerance: Largest start/end radius difference relative to the radius.
+        radius_tolerance: Start/end radius difference always accepted [mm].
+        relative_tolerance: Start/end radius difference accepted relative to the radius, up to
+            100 × ``radius_tolerance`` (see :func:`allowed_radius_difference`).
         file: File name for error messages.
         line: Line number for error messages.
         text: Source line for error messages.
@@ -180,14 +218,15 @@ def linearise_arc(
     if rs < FULL_CIRCLE_DISTANCE or re < FULL_CIRCLE_DISTANCE:
         raise GcodeError(file, line, text, "arc radius is zero (centre at the start or end)")
     r = max(rs, re)
-    allowed = max(radius_tolerance, relative_tolerance * r)
+    allowed = allowed_radius_difference(r, radius_tolerance, relative_tolerance)
     if abs(rs - re) > allowed:
         raise GcodeError(
             file,
             line,
             text,
-            f"arc radius from the start ({rs:.6g} mm) and from the end ({re:.6g} mm) differ by "
-            f"{abs(rs - re):.6g} mm (more than {allowed:.6g} mm)",
+            f"arc end lies {abs(rs - re):.4g} mm off the circle through the start: the radius "
+            f"from the start ({rs:.6g} mm) and from the end ({re:.6g} mm) differ by "
+            f"{abs(rs - re):.4g} mm, more than the {allowed:.4g} mm LinuxCNC accepts here",
         )
     if turns < 1:
         raise GcodeError(file, line, text, f"arc turns P must be at least 1 (got {turns})")

@@ -18,9 +18,12 @@ class BlockKind(Enum):
         COPY: The block moves nothing; write it back byte for byte.
         MOTION: The block moves at least one axis; its end point (and intermediate points) may be
             rewritten.
-        UNKNOWN: The block uses an unsupported feature and was passed through because
-            ``passthrough_unknown`` was set; write it back byte for byte. Its effect on the axis
-            positions is not known (the reader keeps the prior positions).
+        UNKNOWN: The block is written back byte for byte and not compensated: it uses an
+            unsupported feature and was passed through because ``passthrough_unknown`` was set,
+            or it is one the reader always passes through (a G28/G30 reference return, a block
+            delete ``/`` that moves). :attr:`Block.reason` says which. Its effect on the axis
+            positions is not known (the reader keeps the prior positions, except for the axes
+            in :attr:`Block.unknown_axes`).
     """
 
     COPY = "copy"
@@ -50,6 +53,11 @@ class Block:
         feed: F in effect: [mm/min] under G94 ([mm/rev] under G95), converted from inches under
             G20; under G93 the inverse-time number [1/min] as written. ``None`` if never set.
         state: The modal settings in effect for this block.
+        unknown_axes: Axis letters whose position is unknown after this block, as at the start of
+            the program (a G28/G30 reference return moves them to a position the program does
+            not state): the reader sets them to their initial values, and a compensator must
+            treat the pose as unknown until the program commands them again in absolute mode.
+            Empty for every other block.
     """
 
     line: int
@@ -69,6 +77,7 @@ class Block:
     _mword: int | None = field(default=None, repr=False, compare=False)
     # Shape plan of a fast line (see runs.Shape), shared by lines of the same word letters.
     _plan: Any = field(default=None, repr=False, compare=False)
+    unknown_axes: tuple[str, ...] = ()
 
     @property
     def letters(self) -> tuple[str, ...]:

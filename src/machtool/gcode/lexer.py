@@ -12,18 +12,23 @@ Syntax accepted: upper or lower case; packed words (``G1X10.Y-5.``); blanks betw
 the sign and the digits (``X  16.339``, ``X - 5``); numbers ``.5``, ``0.``, ``-0.0000``, ``+1.``;
 ``( … )`` comments anywhere, several per line, glued to words, holding anything (brackets, ``#``,
 codes); ``;`` per dialect (see :mod:`.dialects`); ``%`` lines (also ``N890 %``); an ``O`` program
-number at the start of the line (``O78242``, ``O1011 (..);``, ``O7997A(..)``); leading control
-bytes, a BOM, U+00A0 and other control characters outside comments are ignored like blanks.
-``TRAORI`` and ``TRAFOOF`` are returned as keywords.
+number at the start of the line (``O78242``, ``O1011 (..);``, ``O7997A(..)``); a block delete
+``/`` (optionally ``/1`` … ``/9``, Fanuc's skip switches) as the first non-blank character,
+kept in the first separator and reported as :attr:`LexedLine.block_delete` (what it means is
+the reader's business); leading control bytes, a BOM, U+00A0 and other control characters
+outside comments are ignored like blanks (the reader refuses control bytes in a block that
+moves). ``TRAORI`` and ``TRAFOOF`` are returned as keywords.
 
 Refused with :class:`~machtool.exceptions.UnsupportedBlockError` (valid G-code in some dialect,
 but not interpretable safely): ``#`` variables, ``[ … ]`` expressions, ``=``, macro statements
 (``IF``, ``GOTO``, ``WHILE`` …), LinuxCNC o-words (``o<sub> sub``, ``o100 while``), ``$`` words,
-block delete ``/``, code after a FANUC end-of-block ``;``, unknown multi-letter words.
+``/`` other than a block delete, code after a FANUC end-of-block ``;``, unknown multi-letter
+words.
 
 Refused with :class:`~machtool.exceptions.GcodeError` (unreadable): an unclosed ``(`` or a stray
-``)``, a letter without a number, a number without a letter, a stray ``%`` or an unexpected
-character.
+``)``, a nested comment (``(a (b) c)``, which LinuxCNC refuses too), a number in exponent
+notation (``X1e3``, ``X1.5E-05``: no control reads it), a letter without a number, a number
+without a letter, a stray ``%`` or an unexpected character.
 """
 
 from __future__ import annotations
@@ -68,6 +73,10 @@ _TOKEN = re.compile(
     re.DOTALL,
 )
 _PAREN = re.compile(r"\([^)]*\)")
+# Exponent right after a word's number: ``e3``, ``E-05`` (an E word has a point: ``E10.``).
+_EXPONENT = re.compile(r"[eE][-+]?\d+(?![\d.])")
+# A block delete and its optional switch number, after the leading blanks.
+_BLOCK_DELETE = re.compile(r"/[1-9]?")
 _PROGRAM = re.compile(r"[ \t]*[Oo][ \t]*\d+(?P<suffix>[A-Za-z][A-Za-z0-9_]*)?")
 _OWORD_NAMED = re.compile(r"[ \t]*[Oo][ \t]*<")
 
@@ -83,6 +92,7 @@ class LexedLine:
         keywords: Recognised keywords (``TRAORI``, ``TRAFOOF``), upper case.
         program: The line is a ``%`` line or an ``O`` program-number line (moves nothing).
         eob: A FANUC end-of-block ``;`` was seen.
+        block_delete: The block starts with a block delete ``/`` (optional block skip).
     """
 
     segs: list[str]
@@ -91,6 +101,7 @@ class LexedLine:
     keywords: list[str]
     program: bool
     eob: bool
+    block_delete: bool = False
 
 
 def split_line_ending(raw: str) -> tuple[str, str]:
@@ -130,10 +141,10 @@ def lex_line(
         The :class:`LexedLine`.
 
     Raises:
-        UnsupportedBlockError: Macro, expression, o-word, ``$``, block delete, code after a FANUC
-            ``;``, unknown multi-letter word.
-        GcodeError: Unclosed comment, letter without number, number without letter, unexpected
-            character.
+        UnsupportedBlockError: Macro, expression, o-word, ``$``, ``/`` other than a block
+            delete, code after a FANUC ``;``, unknown multi-letter word.
+        GcodeError: Unclosed or nested comment, exponent notation, letter without number,
+            number without letter, unexpected character.
     """
     fanuc = dialect is Dialect.FANUC
     segs: list[str] = []
@@ -173,6 +184,11 @@ def lex_line(
     i = start
     n = len(text)
     sep_start = 0
+    block_delete = False
+    if start < n and text[start] == "/":
+        block_delete = True
+        i = _BLOCK_DELETE.match(text, start).end()
+    exponent = "e" in text or "E" in text
     match = _TOKEN.match
     while i < n:
         m = match(text, i)
@@ -180,12 +196,23 @@ def lex_line(
         if kind == "word":
             segs.append(text[sep_start:i])
             segs.append(m.group("word"))
-            letters.append(m.group("letter").upper())
+            letter = m.group("letter").upper()
+            letters.append(letter)
             numbers.append(m.group("number"))
             i = sep_start = m.end()
+            if exponent and letter not in "MN" and _EXPONENT.match(text, i):
+                raise unreadable(
+                    f"{letter}{m.group('number')}{_EXPONENT.match(text, i).group()}: exponent "
+                    "notation is not G-code; write the number in decimals"
+                )
             continue
-        if kind == "blank" or kind == "comment":
+        if kind == "blank":
             i = m.end()
+            continue
+        if kind == "comment":
+            i = m.end()
+            if "(" in m.group("comment")[1:] and ")" in text[i:]:
+                raise unreadable("nested comment: '(' inside a comment is not allowed")
             continue
         if kind == "run":
             run = m.group("run")
@@ -235,13 +262,14 @@ def lex_line(
         if c == "$":
             raise unsupported("'$' word (system command or spindle selection) is not supported")
         if c == "/":
-            if not letters:
-                raise unsupported("block delete '/' is not supported")
-            raise unsupported("'/' (arithmetic) is not supported")
+            raise unsupported(
+                "'/' is supported only as a block delete at the start of the block (not as "
+                "arithmetic or after other text)"
+            )
         if c in "0123456789.+-":
             raise unreadable("number without a letter")
         if c in "*<>&|!@?~^:'\"`{}\\,_":
             raise unsupported(f"character {c!r} is not supported")
         raise unreadable(f"unexpected character {c!r}")
     segs.append(text[sep_start:])
-    return LexedLine(segs, letters, numbers, keywords, program, eob)
+    return LexedLine(segs, letters, numbers, keywords, program, eob, block_delete)
