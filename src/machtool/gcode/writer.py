@@ -36,7 +36,14 @@ with ``strip_zeros`` they are stripped, keeping at least one digit after the poi
 the replaced word had none (``.75``). A NaN or infinite value raises
 :class:`~machtool.exceptions.GcodeError` naming the line: no NaN reaches a file.
 
-Open the output stream with ``newline=""`` so that the source line endings are kept.
+Open the output stream with ``newline=""`` so that the source line endings are kept. Bytes the
+reader could not decode (it reads with ``errors="surrogateescape"``, e.g. a Latin-1 ``é`` in a
+comment) are written back unchanged: a text stream opened with strict errors is reconfigured to
+``errors="surrogateescape"``.
+
+The marker of inserted lines must be a comment that reads back as one (:func:`check_marker`):
+``(text)`` without ``(``, ``)``, ``;`` or ``%`` inside, or ``; text`` where ``;`` starts a
+comment (``--dialect iso``, ``linuxcnc`` or ``grbl``); printable characters on one line.
 """
 
 from __future__ import annotations
@@ -49,13 +56,22 @@ from typing import NamedTuple, TextIO
 
 import numpy as np
 
-from machtool.exceptions import AxisValueError, GcodeError
+from machtool.exceptions import AxisValueError, GcodeError, MachtoolError
 from machtool.gcode.block import Block, BlockKind
+from machtool.gcode.dialects import Dialect
+from machtool.gcode.lexer import lex_line
 from machtool.gcode.modal import FeedMode
 from machtool.gcode.reader import AXIS_LETTERS, ROTARY_LETTERS
 from machtool.gcode.runs import LineRun, forward_fill
 
-__all__ = ["FixedDigits", "ProgramWriter", "WriterOptions", "fixed_digits", "format_number"]
+__all__ = [
+    "FixedDigits",
+    "ProgramWriter",
+    "WriterOptions",
+    "check_marker",
+    "fixed_digits",
+    "format_number",
+]
 
 _MM_PER_INCH = 25.4
 #: Values closer than this to the source's [mm, deg] count as unchanged (unit round trips move
@@ -91,10 +107,70 @@ class WriterOptions:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value <= 12:
                 raise GcodeError("<options>", 0, f"{name}={value!r}", "must be an integer 0..12")
-        if not isinstance(self.marker, str) or "\n" in self.marker or "\r" in self.marker:
-            raise GcodeError(
-                "<options>", 0, f"marker={self.marker!r}", "must be a one-line comment"
-            )
+        check_marker(self.marker)
+
+
+#: Dialects in which ``;`` starts a comment running to the end of the line.
+_SEMICOLON_COMMENT = frozenset({Dialect.ISO, Dialect.LINUXCNC, Dialect.GRBL})
+_MARKER_VALID = (
+    "'(text)' with no '(', ')', ';', '%' or control character inside; '; text' with --dialect "
+    "iso, linuxcnc or grbl; '' for none"
+)
+
+
+def check_marker(marker: str, dialect: Dialect | None = None) -> None:
+    """Check that ``marker`` is a comment an inserted line can end with.
+
+    Valid: ``""`` (no marker); ``(text)`` with no ``(``, ``)``, ``;`` or ``%`` in ``text``;
+    ``; text`` when ``;`` starts a comment in ``dialect`` (ISO, LINUXCNC, GRBL; not FANUC, where
+    ``;`` ends the block, nor AUTO, where the program may turn out FANUC). Every character
+    printable (no line break, no control byte). The line ``G1 X0 <marker>`` must then lex
+    (:func:`~machtool.gcode.lex_line`, the reader's lexer) to the words ``G1 X0`` alone, in
+    every dialect the marker can meet.
+
+    Args:
+        marker: The comment text.
+        dialect: The dialect of the program; ``None`` checks only what holds in every dialect
+            (``;`` comments then pass, to be checked once the dialect is known).
+
+    Raises:
+        GcodeError: The marker is not such a comment (the message says what is valid).
+    """
+
+    def refuse(reason: str) -> GcodeError:
+        return GcodeError("<options>", 0, "",
+                          f"--marker {marker!r}: {reason} (valid: {_MARKER_VALID})")
+
+    if not isinstance(marker, str):
+        raise refuse("the marker must be text")
+    if not marker:
+        return
+    if not marker.isprintable():
+        raise refuse("a line break or control character would end or garble the inserted "
+                     "line")
+    if marker[0] == "(":
+        inner = marker[1:-1]
+        if len(marker) < 2 or marker[-1] != ")" or any(c in inner for c in "();%"):
+            raise refuse("a '(' comment must end with its only ')', with no '(', ')', ';' or "
+                         "'%' inside")
+        dialects: tuple[Dialect, ...] = (Dialect.ISO, Dialect.FANUC)
+    elif marker[0] == ";":
+        if dialect is Dialect.FANUC:
+            raise refuse("';' ends the block in a FANUC program: use a '(text)' comment")
+        if dialect is not None and dialect not in _SEMICOLON_COMMENT:
+            raise refuse("a ';' comment needs --dialect iso, linuxcnc or grbl (';' ends the "
+                         "block in FANUC programs, and the dialect was to be guessed)")
+        dialects = (Dialect.ISO,) if dialect is None else (dialect,)
+    else:
+        raise refuse("not a comment: it would run as code on every inserted line")
+    for d in dialects:
+        text = f"G1 X0 {marker}"
+        try:
+            lexed = lex_line(text, dialect=d)
+        except MachtoolError as error:
+            raise refuse(f"'{text}' does not read back: {error}") from None
+        if lexed.letters != ["G", "X"] or lexed.numbers != ["1", "0"] or lexed.keywords:
+            raise refuse(f"'{text}' does not read back as the words G1 X0")  # pragma: no cover
 
 
 def format_number(
@@ -190,9 +266,16 @@ class ProgramWriter:
             default A, B and C.
         options: :class:`WriterOptions`.
         file: Name of the program for error messages.
+        dialect: The program's dialect (:attr:`ProgramReader.dialect
+            <machtool.gcode.ProgramReader.dialect>`), for the marker: a ``;`` marker needs one
+            where ``;`` starts a comment (:func:`check_marker`).
+
+    A stream with strict encoding errors (``open(..., "w")``) is reconfigured to
+    ``errors="surrogateescape"``, so that bytes the reader could not decode are written back.
 
     Raises:
         AxisValueError: Bad axis letters.
+        GcodeError: A marker that is not a comment in ``dialect``.
     """
 
     def __init__(
@@ -203,9 +286,14 @@ class ProgramWriter:
         rotary: Sequence[bool] | Collection[str] | None = None,
         options: WriterOptions | None = None,
         file: str = "<output>",
+        dialect: Dialect = Dialect.AUTO,
     ) -> None:
         if options is None:
             options = WriterOptions()
+        check_marker(options.marker, dialect)
+        if getattr(stream, "errors", None) == "strict" and hasattr(stream, "reconfigure"):
+            # The reader reads with surrogateescape: undecodable bytes come back as they were.
+            stream.reconfigure(errors="surrogateescape")
         axes_t = tuple(str(a).upper() for a in axes)
         if not axes_t or len(set(axes_t)) != len(axes_t) or not set(axes_t) <= AXIS_LETTERS:
             raise AxisValueError(" ".join(axes_t), "axes must be distinct axis letters")
@@ -291,6 +379,10 @@ class ProgramWriter:
             self._out_f = None
         if block.kind is BlockKind.UNKNOWN and self._sync_from is None:
             self._sync_from = block.start
+        if block.unknown_axes:
+            # A G28/G30: the position is unknown, as at the start of the program; the next
+            # motion block starts from the reader's values (no word is added from the old one).
+            self._pos = None
         self._src_f = block.feed
         self._hot_ok = self._sync_from is None and self._out_f is None and self._pos is not None
 
