@@ -1,29 +1,343 @@
-"""Atomic output files: written to a temporary file beside the target, renamed when complete.
+"""Output files: checked before a run, written to a temporary file beside the target, renamed
+when complete.
 
-A reader of the target sees the old file or the complete new one, never a half-written one; a
-failure (an exception in the ``with`` body, a full disk) leaves the target as it was and no
-temporary file behind.
+Every file machtool writes (programs, reports, error files) goes through this module:
+
+- :func:`check_outputs` refuses, before any work, an output that is one of the run's inputs or
+  another of its outputs (after resolving symbolic links and ``..``; hard links count too).
+- :func:`output_target` refuses an output that exists and is not a regular file (a directory,
+  a device such as ``/dev/null``, a FIFO, a socket): the rename would replace the device node
+  or pipe by a regular file. It refuses a missing folder too (no folder is ever created). A
+  symbolic link to a regular file (or to a new name in an existing folder) is followed: the
+  link's target is written, and the link stays.
+- :class:`AtomicFiles` writes each file to a hidden temporary ``.NAME.<hex>.tmp`` beside its
+  target and renames them all when the ``with`` block ends without error. A reader of a target
+  sees the old file or the complete new one, never a half-written one; a failure (an exception
+  in the ``with`` body, a full disk, an interrupt) leaves every target as it was and no
+  temporary file behind.
+- Interrupts: a SIGINT/SIGTERM handler that calls :func:`request_interrupt` gets
+  :class:`Interrupted` raised at once, except in an :func:`interrupts_deferred` block (then
+  when the block ends). The renames of a group are such a block, so that a group is renamed
+  completely or not at all; and no group is renamed after such a signal, even if some code
+  swallowed the exception.
 """
 
 from __future__ import annotations
 
 import contextlib
 import os
+import signal
+import stat
 import uuid
-from collections.abc import Iterator
+from collections.abc import Iterator, Mapping
+from dataclasses import dataclass
 from pathlib import Path
+from types import TracebackType
 from typing import TextIO
 
 from machtool.exceptions import OutputFileError
 
+PathLike = str | os.PathLike[str]
 
-@contextlib.contextmanager
-def atomic_text_file(path: str | os.PathLike[str], *, newline: str | None = None,
-                     encoding: str = "utf-8") -> Iterator[TextIO]:
-    """Open a text file for writing, atomically.
+_VALID_TARGET = "a regular file, or a new file name in an existing folder"
+
+
+def _kind(mode: int) -> str:
+    if stat.S_ISDIR(mode):
+        return "a directory"
+    if stat.S_ISCHR(mode):
+        return "a character device"
+    if stat.S_ISBLK(mode):
+        return "a block device"
+    if stat.S_ISFIFO(mode):
+        return "a FIFO (named pipe)"
+    if stat.S_ISSOCK(mode):
+        return "a socket"
+    return "not a regular file"
+
+
+def _refuse_non_regular(given: str, target: Path) -> None:
+    """Raise unless ``target`` is missing or a regular file."""
+    try:
+        mode = os.stat(target).st_mode
+    except (FileNotFoundError, NotADirectoryError):  # a new file (its folder checked apart)
+        return
+    except OSError as error:
+        raise OutputFileError(given, error.strerror or str(error), _VALID_TARGET) from error
+    if not stat.S_ISREG(mode):
+        via = f" ({target}, through a symbolic link)" if str(target) != given else ""
+        raise OutputFileError(given, f"it is {_kind(mode)}{via}; machtool writes regular files "
+                              "only and never replaces anything else", _VALID_TARGET)
+
+
+def output_target(path: PathLike) -> Path:
+    """The file that writing ``path`` replaces, checked.
+
+    Symbolic links are followed: writing a link to a regular file writes that file and keeps
+    the link (a dangling link creates its target, in an existing folder only).
 
     Args:
-        path: The target file.
+        path: An output path as given by the user.
+
+    Returns:
+        The absolute path with every symbolic link and ``..`` resolved.
+
+    Raises:
+        OutputFileError: For an empty name or one ending in a separator, an existing target
+            that is not a regular file, or a folder that does not exist.
+    """
+    given = os.fspath(path)
+    if not given or given.endswith((os.sep, "/")):
+        raise OutputFileError(given, "names no file", "a file name, e.g. part.comp.nc")
+    if "\0" in given:
+        raise OutputFileError(repr(given), "holds a NUL character", "a file name without one")
+    target = Path(os.path.realpath(given))
+    _refuse_non_regular(given, target)
+    folder = target.parent
+    if not folder.is_dir():
+        reason = ("is not a folder" if folder.exists() else
+                  "does not exist (machtool creates no folders)")
+        raise OutputFileError(given, f"the folder {folder} {reason}",
+                              "a file in an existing folder")
+    return target
+
+
+def _same_file(first: PathLike, second: PathLike) -> bool:
+    """Whether two paths name one file: equal after resolving links, or the same inode."""
+    if os.path.realpath(first) == os.path.realpath(second):
+        return True
+    try:
+        return os.path.samefile(first, second)
+    except OSError:  # either is missing (or unreadable): not the same existing file
+        return False
+
+
+def check_outputs(inputs: Mapping[str, PathLike | None],
+                  outputs: Mapping[str, PathLike | None]) -> dict[str, Path]:
+    """Check every output path of a run before any work is done.
+
+    Args:
+        inputs: Files the run reads, by the name the user knows them by (an option such as
+            ``"--gcode"``); ``None`` values are skipped.
+        outputs: Files the run writes, likewise (``{"-o": ..., "--report": ...}``).
+
+    Returns:
+        The checked target of each output given (:func:`output_target`).
+
+    Raises:
+        OutputFileError: For an output that is one of the inputs or another output (after
+            resolving links), and for any refusal of :func:`output_target`.
+    """
+    targets: dict[str, tuple[str, Path]] = {}
+    for label, path in outputs.items():
+        if path is None:
+            continue
+        given = os.fspath(path)
+        target = output_target(given)
+        for other_label, other in inputs.items():
+            if other is not None and _same_file(target, other):
+                raise OutputFileError(given, f"{label} names the input {other_label} "
+                                      f"{os.fspath(other)}; machtool never overwrites an input",
+                                      f"a file other than the inputs ({_listed(inputs)})")
+        for other_label, (other_given, other_target) in targets.items():
+            if _same_file(target, other_target):
+                raise OutputFileError(given, f"{label} and {other_label} {other_given} name the "
+                                      "same file; one would replace the other",
+                                      f"a different file for each of {', '.join(outputs)}")
+        targets[label] = (given, target)
+    return {label: target for label, (_, target) in targets.items()}
+
+
+def _listed(paths: Mapping[str, PathLike | None]) -> str:
+    return ", ".join(f"{label} {os.fspath(path)}" for label, path in paths.items()
+                     if path is not None)
+
+
+class Interrupted(BaseException):
+    """A SIGINT or SIGTERM arrived (:func:`request_interrupt`).
+
+    Like :class:`KeyboardInterrupt` it derives from :class:`BaseException`, so that it unwinds
+    through every ``finally`` block and context manager (which remove temporary files and stop
+    worker processes) and no ``except Exception`` catches it.
+
+    Attributes:
+        signal_number: The signal received.
+    """
+
+    def __init__(self, signal_number: int) -> None:
+        self.signal_number = signal_number
+        super().__init__(signal.Signals(signal_number).name)
+
+
+class _State:
+    """Interrupts deferred (depth), the first interrupt received, the targets renamed."""
+
+    def __init__(self) -> None:
+        self.deferring = 0
+        self.interrupt: int | None = None
+        self.committed: list[Path] = []
+
+
+_STATE = _State()
+
+
+def request_interrupt(signal_number: int) -> bool:
+    """The body of a SIGINT/SIGTERM handler: record the signal.
+
+    Args:
+        signal_number: The signal received.
+
+    Returns:
+        Whether the handler should raise :class:`Interrupted` now: True for the first signal,
+        unless in an :func:`interrupts_deferred` block (raised when it ends); False for any
+        later signal (the first is unwinding: cleaning up must not be cut short).
+    """
+    if _STATE.interrupt is not None:
+        return False
+    _STATE.interrupt = signal_number
+    return not _STATE.deferring
+
+
+@contextlib.contextmanager
+def interrupts_deferred() -> Iterator[None]:
+    """A block that :class:`Interrupted` does not cut short: an interrupt recorded by
+    :func:`request_interrupt` (in the block or before it) raises it when the block ends,
+    unless the block ends by an exception.
+
+    For the renames of a group, and for imports (some libraries' imports catch
+    ``BaseException``, and would swallow the exception).
+    """
+    _STATE.deferring += 1
+    try:
+        yield
+    finally:
+        _STATE.deferring -= 1
+    if _STATE.interrupt is not None and not _STATE.deferring:
+        raise Interrupted(_STATE.interrupt)
+
+
+def clear_interrupt() -> None:
+    """Forget a recorded interrupt (a command line run in-process, once it has reported it)."""
+    _STATE.interrupt = None
+
+
+def committed() -> tuple[Path, ...]:
+    """Every target this process has renamed into place, in order (a caller compares the
+    length before and after a run to know what the run wrote)."""
+    return tuple(_STATE.committed)
+
+
+@dataclass
+class _Pending:
+    given: str
+    target: Path
+    temporary: Path | None
+    stream: TextIO | None = None
+
+
+class AtomicFiles:
+    """A group of output files, renamed into place together when the ``with`` block succeeds.
+
+    Example::
+
+        with AtomicFiles() as files:
+            program = files.open("part.comp.nc", newline="")
+            ...
+            report = files.open("part.json")
+
+    An exception in the block (an ``OSError`` is raised as :class:`OutputFileError`) or at the
+    commit removes every temporary file and leaves the targets untouched.
+    """
+
+    def __init__(self) -> None:
+        self._files: list[_Pending] = []
+
+    def open(self, path: PathLike, *, newline: str | None = None,
+             encoding: str = "utf-8") -> TextIO:
+        """Open a temporary file for ``path`` (checked by :func:`output_target`).
+
+        Args:
+            path: The target file; a symbolic link is followed (its target is written).
+            newline: As for :func:`open` (``""`` writes line endings as given).
+            encoding: Text encoding.
+
+        Returns:
+            The stream to write.
+
+        Raises:
+            OutputFileError: If the target is refused or the temporary file cannot be created.
+        """
+        given = os.fspath(path)
+        target = output_target(given)
+        entry = _Pending(given, target, target.with_name(f".{target.name}.{uuid.uuid4().hex}.tmp"))
+        self._files.append(entry)  # before creating it: an interrupt at any point removes it
+        try:
+            # os.open applies the umask: the file gets the usual permissions (mkstemp's are 0600).
+            descriptor = os.open(entry.temporary, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
+        except OSError as error:
+            self._files.remove(entry)
+            raise OutputFileError(given, error.strerror or str(error), _VALID_TARGET) from error
+        entry.stream = os.fdopen(descriptor, "w", encoding=encoding, newline=newline)
+        return entry.stream
+
+    def __enter__(self) -> AtomicFiles:
+        return self
+
+    def __exit__(self, kind: type[BaseException] | None, error: BaseException | None,
+                 traceback: TracebackType | None) -> None:
+        if kind is None:
+            try:
+                self._commit()
+            finally:
+                self._discard()
+            return
+        self._discard()
+        if isinstance(error, OSError):  # a write failed (a full disk): name the output
+            name = self._files[0].given if self._files else str(error.filename)
+            raise OutputFileError(name, error.strerror or str(error)) from error
+
+    def _commit(self) -> None:
+        for entry in self._files:
+            assert entry.stream is not None
+            try:
+                entry.stream.flush()
+                os.fsync(entry.stream.fileno())
+                entry.stream.close()
+            except OSError as error:
+                raise OutputFileError(entry.given, error.strerror or str(error)) from error
+        with interrupts_deferred():
+            if _STATE.interrupt is not None:  # the Interrupted was swallowed: still no commit
+                raise Interrupted(_STATE.interrupt)
+            for entry in self._files:  # again: something may have taken the name meanwhile
+                _refuse_non_regular(entry.given, entry.target)
+            for entry in self._files:
+                assert entry.temporary is not None
+                try:
+                    os.replace(entry.temporary, entry.target)
+                except OSError as error:
+                    raise OutputFileError(entry.given, error.strerror or str(error)) from error
+                entry.temporary = None
+                _STATE.committed.append(entry.target)
+
+    def _discard(self) -> None:
+        """Close the streams and remove the temporary files not renamed."""
+        for entry in self._files:
+            if entry.stream is not None and not entry.stream.closed:
+                with contextlib.suppress(OSError):
+                    entry.stream.close()
+            if entry.temporary is not None:
+                entry.temporary.unlink(missing_ok=True)
+                entry.temporary = None
+
+
+@contextlib.contextmanager
+def atomic_text_file(path: PathLike, *, newline: str | None = None,
+                     encoding: str = "utf-8") -> Iterator[TextIO]:
+    """Open one text file for writing, atomically (a group of one, :class:`AtomicFiles`).
+
+    Args:
+        path: The target file; a symbolic link is followed (its target is written, the link
+            stays); it must be a regular file or a new name in an existing folder.
         newline: As for :func:`open` (``""`` writes line endings as given).
         encoding: Text encoding.
 
@@ -31,32 +345,12 @@ def atomic_text_file(path: str | os.PathLike[str], *, newline: str | None = None
         The stream to write; the target is replaced when the ``with`` block ends without error.
 
     Raises:
-        OutputFileError: If the target is a directory, or the file cannot be created, written
-            or renamed into place.
+        OutputFileError: If the target is refused (:func:`output_target`), or the file cannot
+            be created, written or renamed into place.
     """
-    target = Path(os.fspath(path))
-    if target.is_dir():
-        raise OutputFileError(str(target), "it is a directory; give a file name")
-    temporary = target.with_name(f".{target.name}.{uuid.uuid4().hex}.tmp")
-    try:
-        target.parent.mkdir(parents=True, exist_ok=True)
-        # os.open applies the umask: the file gets the usual permissions (mkstemp's are 0600).
-        descriptor = os.open(temporary, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
-    except OSError as error:
-        raise OutputFileError(str(target), error.strerror or str(error)) from error
-    done = False
-    try:
-        with os.fdopen(descriptor, "w", encoding=encoding, newline=newline) as stream:
-            yield stream
-            stream.flush()
-            os.fsync(stream.fileno())
-        try:
-            os.replace(temporary, target)
-        except OSError as error:
-            raise OutputFileError(str(target), error.strerror or str(error)) from error
-        done = True
-    except OSError as error:
-        raise OutputFileError(str(target), error.strerror or str(error)) from error
-    finally:
-        if not done:
-            temporary.unlink(missing_ok=True)
+    with AtomicFiles() as files:
+        yield files.open(path, newline=newline, encoding=encoding)
+
+
+__all__ = ["AtomicFiles", "Interrupted", "atomic_text_file", "check_outputs", "clear_interrupt",
+           "committed", "interrupts_deferred", "output_target", "request_interrupt"]

@@ -25,19 +25,24 @@ Choices (where the SPEC is silent):
 - Under G93 (inverse time) the F number of each part is the block's F divided by the part's
   fraction of the block's path length; under G94/G95 inserted lines carry the block's F.
 - The tool length of a block is ``--tool-length`` if given, else the H number's entry of the
-  tool table, else the machine file's default.
+  tool table (an H number the table lacks is an error, :class:`ToolLengthError`), else (no H in
+  effect, or no tool table) the machine file's default.
 - Work offsets G54–G59 are taken as zero: program coordinates are the machine model's
   coordinates (the model's F is the program zero, as in the thesis's programs).
 """
 
 from __future__ import annotations
 
+import contextlib
 import gc
 import json
 import math
 import os
+import signal
+import sys
 import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field, replace
 from enum import Enum
 from itertools import chain
@@ -46,10 +51,15 @@ from typing import IO
 
 import numpy as np
 
-from machtool.atomic import atomic_text_file
+from machtool.atomic import AtomicFiles, check_outputs
 from machtool.compensation import compensate
 from machtool.errors.errorset import ErrorSet
-from machtool.exceptions import CompensationError, GcodeError
+from machtool.exceptions import (
+    CompensationError,
+    GcodeError,
+    InvalidOptionError,
+    ToolLengthError,
+)
 from machtool.gcode import (
     Block,
     BlockKind,
@@ -64,6 +74,20 @@ from machtool.gcode.writer import FixedDigits, fixed_digits
 from machtool.machine import Machine, MachineDescription, load_machine_description
 from machtool.units import DEG_PER_RAD, MM_PER_M, UM_PER_M, URAD_PER_RAD
 from machtool.volumetric import TWIST_NAMES
+
+#: Most points inserted along one feed move by ``--max-segment`` (for an arc, over all its
+#: chords): a move of 80 m at the default 8 mm. More is refused before anything is allocated.
+MAX_POINTS_PER_MOVE = 10_000
+#: Most points inserted in one program (intermediate points of long moves and chord ends of
+#: arcs, each a written line): ten million lines, about 500 MB of G-code.
+MAX_INSERTED_POINTS = 10_000_000
+#: Largest axis value a program may give [mm, deg] (1000 km): a larger number is no machine
+#: position (a typing error), and its path lengths and point counts would overflow.
+MAX_AXIS_VALUE = 1e9
+#: Points one piece of a chunk compensates at a time (~100 MB of work arrays, where a chunk of
+#: CAM lines has some 20,000 points): a chunk whose moves are split into more is compensated
+#: and written piece by piece (:func:`_write_pieces`).
+_PIECE_POINTS = 100_000
 
 
 class ProgramFrame(Enum):
@@ -83,7 +107,9 @@ class EphemeralOptions:
         max_correction_length: Largest allowed linear-axis correction [mm].
         max_correction_angle: Largest allowed rotary-axis correction [deg].
         tool_length: Tool length for every block [mm], or None.
-        tool_table: H number → tool length [mm].
+        tool_table: H number → tool length [mm]; empty for none (every block then gets the
+            machine file's default). A block under an H number a non-empty table lacks is
+            refused (:class:`~machtool.exceptions.ToolLengthError`).
         reader: G-code reader options (dialect, arcs, passthrough).
         writer: G-code writer options (resolution, inserted-line marker).
         chunk_blocks: Blocks per processing chunk.
@@ -107,6 +133,41 @@ class EphemeralOptions:
     chunk_blocks: int = 20000
     jobs: int = 0
     rotary_start_known: bool = True
+
+    def __post_init__(self) -> None:
+        """Refuse values outside their domains: NaN fails every comparison, so a NaN limit
+        would disable its check.
+
+        Raises:
+            InvalidOptionError: Naming the option, the value and what is valid.
+        """
+        for name, low, strict, unit in (
+                ("max_segment", 0.0, False, "mm (0: no splitting)"),
+                ("max_correction_length", 0.0, True, "mm"),
+                ("max_correction_angle", 0.0, True, "deg"),
+                ("tool_length", 0.0, True, "mm, or None")):
+            value = getattr(self, name)
+            if value is None and name == "tool_length":
+                continue
+            try:
+                number = float(value)
+            except (TypeError, ValueError):
+                number = math.nan
+            if not math.isfinite(number) or number < low or (strict and number == low):
+                raise InvalidOptionError(name, value, f"a finite number {'>' if strict else '>='}"
+                                         f" {low:g} [{unit}]")
+        for number, length in self.tool_table.items():
+            try:
+                millimetres = float(length)
+            except (TypeError, ValueError):
+                millimetres = math.nan
+            if not math.isfinite(millimetres) or millimetres < 0:
+                raise InvalidOptionError(f"tool_table[{number!r}]", length,
+                                         "a finite tool length >= 0 [mm]")
+        for name, low in (("chunk_blocks", 1), ("jobs", 0)):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < low:
+                raise InvalidOptionError(name, value, f"an integer >= {low}")
 
     @property
     def reader_options(self) -> ReaderOptions:
@@ -344,7 +405,8 @@ class PointCompensator:
             unit, scale = ("deg", DEG_PER_RAD) if self.rotary[k] else ("mm", MM_PER_M)
             raise CompensationError(
                 int(lines[i]), f"correction of {self.axis_names[k]} is "
-                f"{correction[i, k] * scale:.6g} {unit}, above --max-correction",
+                f"{correction[i, k] * scale:.6g} {unit}, above --max-correction"
+                f"{'-angle' if self.rotary[k] else ''}",
                 f"at most {self.max_correction[k] * scale:g} {unit}; check the error file's "
                 "units, or raise the limit if such corrections are expected")
         for k, axis in enumerate(machine.axes):
@@ -388,11 +450,20 @@ class _KnownAxes:
     Before every axis has been commanded once, the machine's pose is unknown (the reader starts
     from zeros), so such blocks are written unchanged and reported, never compensated: adding
     axis words the program never wrote could send an axis somewhere it never was. Axes in
-    ``assumed`` (by default the rotary axes, at 0) count as known from the start.
+    ``assumed`` (by default the rotary axes, at 0) count as known from the start. A G28/G30
+    reference return makes the axes it names unknown again, as at the start (:meth:`forget`).
     """
 
     def __init__(self, axes: Sequence[str], assumed: Sequence[str] = ()) -> None:
-        self.missing = set(axes) - set(assumed)
+        self.assumed = frozenset(assumed)
+        self.missing = set(axes) - self.assumed
+
+    def forget(self, block: Block) -> None:
+        """Update with a block that is not a MOTION block: the axes in its ``unknown_axes``
+        (a G28/G30 sends them to a reference position the program does not state) are unknown
+        again, except those assumed known at the start."""
+        if block.unknown_axes:
+            self.missing.update(a for a in block.unknown_axes if a not in self.assumed)
 
     def known(self, block: Block) -> bool:
         """Update with a MOTION block; True if its pose is fully known.
@@ -514,13 +585,27 @@ def _chunk_input(motion: Sequence[Block | LineRun], options: EphemeralOptions, n
     )
 
 
+def _tool_length(tool: int | None, options: EphemeralOptions, line: int) -> float:
+    """Tool length of a block [mm]: ``--tool-length``, else the tool table's entry for the H
+    number in effect, else NaN (the machine file's default: no H in effect, or no table).
+
+    Raises:
+        ToolLengthError: A tool table is given and lacks the H number.
+    """
+    if options.tool_length is not None:
+        return options.tool_length
+    if tool is None or not options.tool_table:
+        return math.nan
+    length = options.tool_table.get(tool)
+    if length is None:
+        raise ToolLengthError(line, tool, options.tool_table)
+    return float(length)
+
+
 def _run_input(run: LineRun, options: EphemeralOptions) -> _ChunkInput:
     k = len(run)
     state = run.state
-    if options.tool_length is not None:
-        tool = options.tool_length
-    else:
-        tool = math.nan if state.tool is None else options.tool_table.get(state.tool, math.nan)
+    tool = _tool_length(state.tool, options, run.first_line)
     return _ChunkInput(
         lines=run.lines, rapid=run.motion == 0, feeds=run.feed,
         inverse_time=np.full(k, state.feed_mode is FeedMode.INVERSE_TIME),
@@ -558,8 +643,13 @@ def _blocks_input(motion_blocks: Sequence[Block], options: EphemeralOptions, n_a
     inverse_time = [state.feed_mode is inverse for state in states]
     if fixed_tool is not None:
         tools = [fixed_tool] * len(states)
-    else:
-        tools = [nan if st.tool is None else table.get(st.tool, nan) for st in states]
+    elif table:
+        tools = [nan if st.tool is None else table.get(st.tool) for st in states]
+        if None in tools:  # an H number the table lacks
+            i = tools.index(None)
+            raise ToolLengthError(lines[i], states[i].tool, table)
+    else:  # no tool table: the machine file's default length
+        tools = [nan] * len(states)
     return _ChunkInput(
         lines=np.array(lines), rapid=np.array(rapid, dtype=bool),
         feeds=np.array(feeds, dtype=float), inverse_time=np.array(inverse_time, dtype=bool),
@@ -580,23 +670,90 @@ def _measure(compensator: PointCompensator, data: _ChunkInput, tools: np.ndarray
                                                skip_below=skip_below)
 
 
-def _split(compensator: PointCompensator, data: _ChunkInput
-           ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, int]:
-    """Points to compensate: (program (M, n), point_block (M,), inserted (M,), feeds (M,),
-    number of points inserted by splitting)."""
+def _check_magnitudes(compensator: PointCompensator, data: _ChunkInput) -> None:
+    """Refuse axis values beyond :data:`MAX_AXIS_VALUE` (or not finite), naming the line."""
+    for values, what in ((data.ends, "moves to"), (data.starts, "starts from")):
+        # Two reductions, no temporary array (NaN fails both comparisons).
+        if not values.size or (values.max() <= MAX_AXIS_VALUE
+                               and values.min() >= -MAX_AXIS_VALUE):
+            continue
+        row, k = (int(v) for v in np.argwhere(~(np.abs(values) <= MAX_AXIS_VALUE))[0])  # NaN too
+        unit = "deg" if compensator.rotary[k] else "mm"
+        raise CompensationError(
+            int(data.lines[data.segment_block[row]]),
+            f"the block {what} {compensator.axis_names[k]} = {values[row, k]:g} {unit}, "
+            "which cannot be a machine position",
+            f"axis values of at most {MAX_AXIS_VALUE:g} {unit} in magnitude")
+
+
+def _count(n: float) -> str:
+    return f"{int(n):,}" if n < 1e15 else f"{n:.3g}"
+
+
+def _capped_parts(wanted: np.ndarray, data: _ChunkInput, max_segment: float) -> np.ndarray:
+    """Parts per segment (``wanted``, floats ≥ 1, maybe inf) as integers, once the point caps
+    are checked: :data:`MAX_POINTS_PER_MOVE` points inserted along one feed move, and
+    :data:`MAX_INSERTED_POINTS` points inserted in the chunk (the program's cap, summed over
+    chunks in :func:`_write_chunk`), so that nothing is allocated for a refused program."""
+    extra = wanted - 1.0  # points inserted per segment
+    if not extra.any():
+        return np.ones(len(wanted), dtype=np.int64)
+    one_each = len(extra) == len(data.lines)  # one segment per block: segment_block is arange
+    per_move = extra if one_each else np.bincount(data.segment_block, weights=extra,
+                                                  minlength=len(data.lines))
+    over = np.flatnonzero(per_move > MAX_POINTS_PER_MOVE)
+    if len(over):
+        i = int(over[0])
+        raise CompensationError(
+            int(data.lines[i]), f"the feed move needs {_count(per_move[i])} inserted points at "
+            f"--max-segment {max_segment:g} mm (at most {MAX_POINTS_PER_MOVE:,} per move)",
+            "use a larger --max-segment, or 0 to insert none")
+    # Arc chord ends count towards the program's cap too: every one is a written line.
+    arc_points = len(data.ends) - len(data.lines)
+    if float(np.sum(per_move)) + arc_points > MAX_INSERTED_POINTS:
+        arcs = np.bincount(data.segment_block, minlength=len(data.lines)) - 1
+        i = int(np.searchsorted(np.cumsum(per_move + arcs), MAX_INSERTED_POINTS, side="right"))
+        raise _too_many_points(int(data.lines[min(i, len(data.lines) - 1)]), max_segment)
+    return wanted.astype(np.int64)
+
+
+def _too_many_points(line: int, max_segment: float) -> CompensationError:
+    return CompensationError(
+        line, f"the program needs more than {MAX_INSERTED_POINTS:,} inserted points (along "
+        f"long moves at --max-segment {max_segment:g} mm, and arc chords) by this line",
+        f"at most {MAX_INSERTED_POINTS:,} per program; use a larger --max-segment or "
+        "--arc-tolerance")
+
+
+def _plan(compensator: PointCompensator, data: _ChunkInput) -> tuple[np.ndarray, np.ndarray]:
+    """How a chunk's segments are split: (parts per segment, int64; tool-tip path lengths of
+    the feed moves [mm], NaN where provably shorter than the maximum segment and not
+    measured).
+
+    Raises:
+        CompensationError: An axis value beyond :data:`MAX_AXIS_VALUE`, or more inserted
+            points than :data:`MAX_POINTS_PER_MOVE` / :data:`MAX_INSERTED_POINTS`.
+    """
     options = compensator.options
+    _check_magnitudes(compensator, data)
     lengths = np.zeros(len(data.ends))  # feed moves only [mm]
+    if options.max_segment <= 0:
+        return np.ones(len(lengths), dtype=np.int64), lengths
     tools = data.tools[data.segment_block]
     feed_move = ~data.rapid[data.segment_block]
-    if options.max_segment > 0:
-        _measure(compensator, data, tools, np.flatnonzero(feed_move), lengths,
-                 options.max_segment)
-        # NaN: provably shorter than max_segment, not measured (one part).
-        parts = np.where(feed_move & ~np.isnan(lengths),
-                         np.maximum(1, np.ceil(lengths / options.max_segment - 1e-9)),
-                         1).astype(int)
-    else:
-        parts = np.ones(len(lengths), dtype=int)
+    _measure(compensator, data, tools, np.flatnonzero(feed_move), lengths, options.max_segment)
+    # NaN: provably shorter than max_segment, not measured (one part).
+    with np.errstate(over="ignore"):  # a tiny max_segment: inf parts, refused below
+        wanted = np.where(feed_move & ~np.isnan(lengths),
+                          np.maximum(1.0, np.ceil(lengths / options.max_segment - 1e-9)), 1.0)
+    return _capped_parts(wanted, data, options.max_segment), lengths
+
+
+def _split(compensator: PointCompensator, data: _ChunkInput, parts: np.ndarray,
+           lengths: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, int]:
+    """Points to compensate, split as :func:`_plan` says: (program (M, n), point_block (M,),
+    inserted (M,), feeds (M,), number of points inserted by splitting)."""
+    tools = data.tools[data.segment_block]
     total = len(data.ends) if np.all(parts == 1) else int(np.sum(parts))
     if total == len(data.ends):
         program = data.ends.copy()
@@ -639,10 +796,35 @@ def _split(compensator: PointCompensator, data: _ChunkInput
     return program, point_block, inserted, feeds, total - len(data.ends)
 
 
-def _compensate_chunk(compensator: PointCompensator, data: _ChunkInput, detail: bool
-                      ) -> _ChunkOutput:
-    """Split, compensate, check and format the points of one chunk (in a worker process)."""
-    program, point_block, inserted, feeds, split_points = _split(compensator, data)
+@dataclass
+class _Oversized:
+    """A chunk whose moves are split into more than :data:`_PIECE_POINTS` points: not
+    compensated yet; :func:`_write_pieces` compensates and writes it piece by piece.
+
+    Attributes:
+        data: The chunk's motion blocks.
+        parts: Parts per segment, (S,).
+        lengths: Path lengths of the feed moves [mm], NaN where not measured, (S,).
+    """
+
+    data: _ChunkInput
+    parts: np.ndarray
+    lengths: np.ndarray
+
+
+def _compensate_chunk(compensator: PointCompensator, data: _ChunkInput, detail: bool,
+                      plan: tuple[np.ndarray, np.ndarray] | None = None
+                      ) -> _ChunkOutput | _Oversized:
+    """Split, compensate, check and format the points of one chunk (in a worker process).
+
+    ``plan``: (parts, lengths) of :func:`_plan`, when known. A chunk of more than one block
+    whose points would exceed :data:`_PIECE_POINTS` comes back as :class:`_Oversized`.
+    """
+    parts, lengths = _plan(compensator, data) if plan is None else plan
+    if len(data.lines) > 1 and len(parts) and int(parts.sum()) > _PIECE_POINTS:
+        return _Oversized(data, parts, lengths)
+    program, point_block, inserted, feeds, split_points = _split(compensator, data, parts,
+                                                                 lengths)
     n = len(program)
     out_program = np.empty_like(program)
     nominal, compensated = np.empty_like(program), np.empty_like(program)
@@ -675,7 +857,77 @@ def _compensate_chunk(compensator: PointCompensator, data: _ChunkInput, detail: 
         if detail else None)
 
 
-def _write_chunk(chunk: Sequence[Block | LineRun], result: _ChunkOutput | None,
+def _check_program_points(chunk: Sequence[Block | LineRun], result: _ChunkOutput,
+                          summary: EphemeralSummary, compensator: PointCompensator,
+                          unknown: frozenset[int]) -> None:
+    """Refuse a chunk that takes the program past :data:`MAX_INSERTED_POINTS` inserted
+    points, naming the line where the cap is passed."""
+    so_far = summary.inserted + summary.arc_points
+    new = int(np.count_nonzero(result.inserted))
+    if so_far + new <= MAX_INSERTED_POINTS:
+        return
+    point = int(np.flatnonzero(result.inserted)[MAX_INSERTED_POINTS - so_far])
+    motion_lines = [line for b in chunk if b.kind is BlockKind.MOTION
+                    for line in (b.lines.tolist() if isinstance(b, LineRun)
+                                 else [b.line] if b.line not in unknown else [])]
+    raise _too_many_points(motion_lines[int(result.point_block[point])],
+                           compensator.options.max_segment)
+
+
+def _take_blocks(data: _ChunkInput, b0: int, b1: int, s0: int, s1: int) -> _ChunkInput:
+    """Motion blocks ``b0:b1`` of a chunk, whose segments are ``s0:s1``."""
+    return _ChunkInput(
+        lines=data.lines[b0:b1], rapid=data.rapid[b0:b1], feeds=data.feeds[b0:b1],
+        inverse_time=data.inverse_time[b0:b1], tools=data.tools[b0:b1],
+        starts=data.starts[s0:s1], ends=data.ends[s0:s1],
+        segment_block=data.segment_block[s0:s1] - b0)
+
+
+def _write_pieces(chunk: Sequence[Block | LineRun], big: _Oversized, writer: ProgramWriter,
+                  summary: EphemeralSummary, report: _Report | None,
+                  compensator: PointCompensator, unknown: frozenset[int]) -> None:
+    """Compensate and write, in this process, a chunk whose moves are split into more than
+    :data:`_PIECE_POINTS` points: in pieces of whole blocks of at most that many points (a run
+    of lines with more is taken apart into its lines), so that the work arrays stay small."""
+    data, parts, lengths = big.data, big.parts, big.lengths
+    segment_of = np.searchsorted(data.segment_block, np.arange(len(data.lines) + 1))
+    before = np.r_[0, np.cumsum(parts)][segment_of].tolist()  # points before each block
+    kind = BlockKind.MOTION
+    items: list[tuple[Block | LineRun, int]] = []  # (item, its motion blocks)
+    b = 0
+    for item in chunk:
+        if isinstance(item, LineRun):
+            k = len(item)
+            if before[b + k] - before[b] > _PIECE_POINTS:
+                items.extend((block, 1) for block in item.blocks())
+            else:
+                items.append((item, k))
+            b += k
+        else:
+            m = int(item.kind is kind and item.line not in unknown)
+            items.append((item, m))
+            b += m
+    piece: list[Block | LineRun] = []
+    b0 = b = 0
+
+    def flush() -> None:
+        result = None
+        if b > b0:
+            s0, s1 = int(segment_of[b0]), int(segment_of[b])
+            result = _compensate_chunk(compensator, _take_blocks(data, b0, b, s0, s1),
+                                       report is not None, (parts[s0:s1], lengths[s0:s1]))
+        _write_chunk(piece, result, writer, summary, report, compensator, unknown)
+
+    for item, m in items:
+        if m and b > b0 and before[b + m] - before[b0] > _PIECE_POINTS:
+            flush()
+            piece, b0 = [], b
+        piece.append(item)
+        b += m
+    flush()
+
+
+def _write_chunk(chunk: Sequence[Block | LineRun], result: _ChunkOutput | _Oversized | None,
                  writer: ProgramWriter, summary: EphemeralSummary, report: _Report | None,
                  compensator: PointCompensator, unknown: frozenset[int] = frozenset()) -> None:
     """Write one chunk in source order and account for it.
@@ -683,7 +935,11 @@ def _write_chunk(chunk: Sequence[Block | LineRun], result: _ChunkOutput | None,
     ``unknown`` holds the lines of motion blocks whose pose is not known yet; they are written
     unchanged.
     """
+    if isinstance(result, _Oversized):
+        _write_pieces(chunk, result, writer, summary, report, compensator, unknown)
+        return
     if result is not None and len(result.point_block):
+        _check_program_points(chunk, result, summary, compensator, unknown)
         bounds_array = np.searchsorted(result.point_block,
                                        np.arange(result.point_block[-1] + 2))
         has_feed = ~np.isnan(result.feeds)
@@ -788,15 +1044,41 @@ def _progress_bar(source: Path, enabled: bool):
 _WORKER: PointCompensator | None = None
 
 
-def _start_worker(name: str, xacro_args: dict, link_errors: dict, error_motions: dict,
-                  source: str | None, options: EphemeralOptions) -> None:
-    """Process-pool initializer: build the machines once per worker."""
+def _start_worker(parent: int, name: str, xacro_args: dict, link_errors: dict,
+                  error_motions: dict, source: str | None, options: EphemeralOptions) -> None:
+    """Process-pool initializer: build the machines once per worker.
+
+    A worker ignores SIGINT (Ctrl-C in a terminal signals the whole process group: the main
+    process handles it and stops the workers), dies at once on SIGTERM, the handler it
+    inherited from a forked main process notwithstanding, and on Linux dies with the main
+    process ``parent`` however that ends (even by SIGKILL), so that it is never left running.
+    """
     global _WORKER
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    _die_with(parent)
     errors = ErrorSet(link_errors=link_errors, error_motions=error_motions, source=source)
     _WORKER = PointCompensator(MachineSet(name, errors, xacro_args), options)
 
 
-def _run_worker(data: _ChunkInput, detail: bool) -> _ChunkOutput:
+def _die_with(parent: int) -> None:
+    """On Linux, have this process killed when ``parent``, its parent, ends (PR_SET_PDEATHSIG).
+
+    Not for a process whose parent is another (a fork server's child): nothing is done then.
+    """
+    if not sys.platform.startswith("linux") or os.getppid() != parent:
+        return
+    import ctypes
+
+    pr_set_pdeathsig = 1
+    requested = False
+    with contextlib.suppress(OSError, AttributeError):  # no C library, or no prctl in it
+        requested = ctypes.CDLL(None).prctl(pr_set_pdeathsig, signal.SIGKILL) == 0
+    if requested and os.getppid() != parent:
+        os._exit(1)  # the parent ended before the request took effect
+
+
+def _run_worker(data: _ChunkInput, detail: bool) -> _ChunkOutput | _Oversized:
     if _WORKER is None:  # pragma: no cover - the initializer always runs first
         raise RuntimeError("worker not initialised")
     return _compensate_chunk(_WORKER, data, detail)
@@ -824,9 +1106,10 @@ def compensate_program(
         machines: The machine and error set (:class:`MachineSet`).
         source: Input program; never modified.
         output: Output program; written to a temporary file in the same directory and renamed
-            only when complete.
+            only when complete (a symbolic link is followed: its target is written).
         options: Splitting, program frame, safety limits, reader and writer options.
-        report: Optional JSON report file (per-point values; written atomically too).
+        report: Optional JSON report file (per-point values), renamed into place together with
+            the program.
         progress: Show a progress bar on stderr for large programs.
 
     Returns:
@@ -836,6 +1119,13 @@ def compensate_program(
         GcodeError: For a block that cannot be read (or is unsupported without passthrough).
         CompensationError: For a NaN, an axis leaving its limits, or a correction above the
             maximum; nothing is written then.
+        OutputFileError: Before any work, for an output that is the source or the other
+            output, exists and is not a regular file, or lies in a missing folder
+            (:func:`machtool.atomic.check_outputs`).
+
+    An exception of any kind, :class:`KeyboardInterrupt` and
+    :class:`machtool.atomic.Interrupted` included, removes the temporary files and stops the
+    worker processes before it propagates.
     """
     paused = gc.isenabled()
     gc.disable()  # see _compensate_program
@@ -863,6 +1153,7 @@ def _compensate_program(machines: MachineSet, source: str | os.PathLike[str],
     if output.exists() and output.resolve() == source.resolve():
         raise GcodeError(str(source), 0, "", "the output would overwrite the input; "
                          "give another -o")
+    check_outputs({"source": source}, {"output": output, "report": report})
     started = time.perf_counter()
     compensator = PointCompensator(machines, options)
     reader_options = options.reader_options
@@ -874,13 +1165,14 @@ def _compensate_program(machines: MachineSet, source: str | os.PathLike[str],
     except OSError as error:
         raise GcodeError(str(source), 0, "", f"cannot read: {error.strerror}") from error
     try:
-        with stream, atomic_text_file(output, newline="") as handle:
+        with stream, AtomicFiles() as files:
+            handle = files.open(output, newline="")
             reader = ProgramReader(_counted_lines(stream, bar.update if bar else None),
                                    axes=compensator.axis_names, file=str(source),
                                    options=reader_options)
             writer = ProgramWriter(handle, axes=compensator.axis_names,
                                    rotary=[bool(r) for r in compensator.rotary],
-                                   options=options.writer)
+                                   options=options.writer, dialect=reader_options.dialect)
             n_axes = len(compensator.axis_names)
             jobs = _jobs(options, source)
             assumed = ([a for a, r in zip(compensator.axis_names, compensator.rotary,
@@ -902,7 +1194,8 @@ def _compensate_program(machines: MachineSet, source: str | os.PathLike[str],
                 summary.mean_iterations /= summary.points
             summary.seconds = time.perf_counter() - started
             if rep is not None and report is not None:
-                _write_report(Path(report), rep, summary, compensator)
+                # Renamed into place together with the program, when the block ends.
+                _write_report(files.open(report), rep, summary, compensator)
     finally:
         if bar is not None:
             bar.close()
@@ -914,7 +1207,9 @@ def _split_known(chunk: list[Block | LineRun], known: _KnownAxes
     """(the chunk, its motion items to compensate, lines of motion blocks whose pose is not
     known yet). Runs met before every axis is known are taken apart into Blocks."""
     kind = BlockKind.MOTION
-    if not known.missing:  # the common case: every axis known since earlier chunks
+    passed = BlockKind.UNKNOWN
+    if not known.missing and not any(b.kind is passed and b.unknown_axes for b in chunk):
+        # The common case: every axis known since earlier chunks, and no G28/G30 here.
         return chunk, [b for b in chunk if b.kind is kind], frozenset()
     items: list[Block | LineRun] = []
     motion: list[Block | LineRun] = []
@@ -924,10 +1219,13 @@ def _split_known(chunk: list[Block | LineRun], known: _KnownAxes
             items.append(item)
             if item.kind is kind:
                 motion.append(item)
+            elif item.kind is passed:
+                known.forget(item)
             continue
         for block in item.blocks() if isinstance(item, LineRun) else (item,):
             items.append(block)
             if block.kind is not kind:
+                known.forget(block)
                 continue
             if not known.known(block) or len(block.points) > 1:
                 # Pose still unknown, or an arc from a start the program never stated.
@@ -943,16 +1241,20 @@ def _pipelined(reader: ProgramReader, known: _KnownAxes, jobs: int, machines: Ma
                options: EphemeralOptions, compensator: PointCompensator, writer: ProgramWriter,
                summary: EphemeralSummary, report: _Report | None) -> None:
     """Scan and compensate chunks in worker processes while this process interprets and
-    writes them, in order."""
+    writes them, in order.
+
+    Any exception (a refusal, an interrupt) stops the pool at once: queued chunks are
+    cancelled and the workers killed (:func:`_stop_pool`), none is left running.
+    """
     from collections import deque
-    from concurrent.futures import ProcessPoolExecutor
 
     errors = machines.errors
     n_axes = len(compensator.axis_names)
-    with ProcessPoolExecutor(
-            max_workers=jobs, initializer=_start_worker,
-            initargs=(str(machines.name), machines.xacro_args, dict(errors.link_errors),
-                      dict(errors.error_motions), errors.source, options)) as pool:
+    pool = ProcessPoolExecutor(
+        max_workers=jobs, initializer=_start_worker,
+        initargs=(os.getpid(), str(machines.name), machines.xacro_args, dict(errors.link_errors),
+                  dict(errors.error_motions), errors.source, options))
+    try:
         pending: deque = deque()
         for items in reader.batches(options.chunk_blocks, executor=pool):
             chunk, motion, unknown = _split_known(items, known)
@@ -969,9 +1271,48 @@ def _pipelined(reader: ProgramReader, known: _KnownAxes, jobs: int, machines: Ma
             head, head_future, head_unknown = pending.popleft()
             _write_chunk(head, head_future.result() if head_future else None, writer, summary,
                          report, compensator, head_unknown)
+        pool.shutdown()
+    except BaseException:
+        _stop_pool(pool)
+        raise
 
 
-def _write_report(path: Path, rep: _Report, summary: EphemeralSummary,
+def _stop_pool(pool: ProcessPoolExecutor) -> None:
+    """Cancel a process pool's queued work and kill its workers, waiting until they are gone.
+
+    ``shutdown(wait=True)`` would finish every chunk already queued (seconds) and leave the
+    workers running if this process is killed meanwhile. The workers hold no resource a
+    signal would need to release (no file, no lock shared with this process's writer), so
+    SIGKILL is safe and cannot be ignored or run Python code in them.
+
+    A worker killed while sending a result leaves part of a message in the result pipe, and
+    the executor's thread would wait forever for the rest (and this process at exit for that
+    thread): closing this process's write end of the pipe, once no worker holds one, makes
+    that read an end of file, which the executor handles as a broken pool. That thread is
+    then waited for (at exit, Python 3.11 races with it to wake it up, and prints an
+    ``OSError``). The executor has no public access to its processes, queue and thread before
+    Python 3.14: ``_processes``, ``_result_queue`` and ``_executor_manager_thread`` are read
+    here (were they renamed, the pool would still be shut down, and its workers still die
+    with this process, :func:`_die_with`).
+    """
+    processes = list((getattr(pool, "_processes", None) or {}).values())
+    writer = getattr(getattr(pool, "_result_queue", None), "_writer", None)
+    thread = getattr(pool, "_executor_manager_thread", None)
+    pool.shutdown(wait=False, cancel_futures=True)  # forgets all three
+    for process in processes:
+        with contextlib.suppress(OSError, ValueError):  # already gone, or closed
+            process.kill()
+    for process in processes:
+        with contextlib.suppress(OSError, ValueError):
+            process.join(timeout=10)
+    if writer is not None:
+        with contextlib.suppress(OSError):
+            writer.close()
+    if thread is not None:
+        thread.join(timeout=10)
+
+
+def _write_report(stream: IO[str], rep: _Report, summary: EphemeralSummary,
                   compensator: PointCompensator) -> None:
     """The JSON report (SPEC: units µm/µrad, axes in mm and degrees)."""
     names = compensator.axis_names
@@ -1008,7 +1349,7 @@ def _write_report(path: Path, rep: _Report, summary: EphemeralSummary,
     header = {"units": {"length": "um", "angle": "urad", "axes": "mm, deg"},
               "program_frame": compensator.options.program_frame.value,
               "summary": summary.as_dict()}
-    _write_atomically(path, _json_lines(header, "points", points))
+    stream.writelines(_json_lines(header, "points", points))
 
 
 def _json_lines(header: dict, key: str, items: list) -> Iterator[str]:
@@ -1022,12 +1363,6 @@ def _json_lines(header: dict, key: str, items: list) -> Iterator[str]:
     for i, item in enumerate(items):
         yield ("," if i else "") + json.dumps(item, allow_nan=False) + "\n"
     yield "]}\n"
-
-
-def _write_atomically(path: Path, pieces: Iterator[str]) -> None:
-    """Write text pieces to a file atomically (:func:`machtool.atomic.atomic_text_file`)."""
-    with atomic_text_file(path) as handle:
-        handle.writelines(pieces)
 
 
 __all__ = [

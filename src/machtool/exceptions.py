@@ -7,6 +7,8 @@ it in their message, so that the command line can print ``str(error)`` and nothi
 
 from __future__ import annotations
 
+from collections.abc import Iterable
+
 
 def _rebuild(cls: type, message: str, state: dict) -> MachtoolError:
     error = cls.__new__(cls)
@@ -108,7 +110,16 @@ class GcodeError(MachtoolError):
         self.line = line
         self.text = text
         self.reason = reason
-        super().__init__(f"{self.file}:{line}: {reason}: {text.strip()!r}")
+        # Line 0 is no line (an error about the file or the options as a whole), and an empty
+        # text is no text: neither is shown.
+        where = f"{self.file}:{line}" if line and line > 0 else self.file
+        shown = f": {text.strip()!r}" if text.strip() else ""
+        super().__init__(f"{where}: {reason}{shown}")
+
+
+class ProgramMismatchError(GcodeError):
+    """Two programs that should match line for line do not (verification): ``line`` and
+    ``text`` are the first line of ``file`` without a counterpart in the other program."""
 
 
 class UnsupportedBlockError(GcodeError):
@@ -136,18 +147,41 @@ class CompensationError(MachtoolError):
         super().__init__(message)
 
 
-class OutputFileError(MachtoolError):
-    """An output file cannot be written.
+class ToolLengthError(CompensationError):
+    """The tool-length offset of a block (``G43 H..``) has no entry in the tool table given.
 
     Attributes:
-        file: The output path.
-        reason: What is wrong.
+        line: 1-based source line number of the first block compensated with it.
+        tool: The H number.
+        table: The H numbers the tool table has, sorted.
     """
 
-    def __init__(self, file: str, reason: str) -> None:
+    def __init__(self, line: int, tool: int, table: Iterable[int]) -> None:
+        self.tool = tool
+        self.table = tuple(sorted(table))
+        listed = ", ".join(f"H{h}" for h in self.table[:20])
+        if len(self.table) > 20:
+            listed += f", … ({len(self.table)} entries)"
+        super().__init__(
+            line, f"the tool-length offset H{tool} in effect (G43 H{tool}) is not in the tool "
+            f"table", f"the table has {listed}; add '{tool}: MM' to it, or give --tool-length MM")
+
+
+class OutputFileError(MachtoolError):
+    """An output file cannot be written, or must not be (it is an input, another output of the
+    run, or not a regular file).
+
+    Attributes:
+        file: The output path, as given.
+        reason: What is wrong.
+        valid: What would have been valid, or ``None``.
+    """
+
+    def __init__(self, file: str, reason: str, valid: str | None = None) -> None:
         self.file = str(file)
         self.reason = reason
-        super().__init__(f"{self.file}: cannot write the output: {reason}")
+        self.valid = valid
+        super().__init__(explained(f"{self.file}: cannot write the output: {reason}", valid))
 
 
 class OptionalDependencyError(MachtoolError):
@@ -164,3 +198,59 @@ class OptionalDependencyError(MachtoolError):
         super().__init__(
             f"{package} is needed for this feature: pip install 'machtool[{extra}]'"
         )
+
+
+class InvalidOptionError(MachtoolError):
+    """An option (of the command line or of the library's option classes) has a value outside
+    its domain.
+
+    Attributes:
+        option: The option, e.g. ``"--max-correction"`` or ``"max_correction_length"``.
+        value: The value given.
+        valid: What would have been valid.
+    """
+
+    def __init__(self, option: str, value: object, valid: str) -> None:
+        self.option = option
+        self.value = value
+        self.valid = valid
+        super().__init__(f"{option} {value!r}: invalid (valid: {valid})")
+
+
+class ProgramFileError(MachtoolError):
+    """A G-code program file cannot be read as one (missing, a directory, a device, stdin).
+
+    Attributes:
+        file: The path as given.
+        option: The option that named it (``"--gcode"``, ``"--original"``, ...), or ``""``.
+        reason: What is wrong.
+    """
+
+    def __init__(self, file: str, option: str, reason: str) -> None:
+        self.file = str(file)
+        self.option = option
+        self.reason = reason
+        named = f"{option} {self.file!r}" if option else repr(self.file)
+        super().__init__(explained(f"{named}: {reason}", "a path to a regular G-code file"))
+
+
+class MachineMismatchError(MachtoolError):
+    """An error file was measured on another machine than the one it is applied to.
+
+    Attributes:
+        errors_file: The error file.
+        errors_machine: The machine its ``machine:`` field names.
+        machine_file: The machine file it is applied to.
+        machine_names: The names that machine file answers to (robot name, file stem).
+    """
+
+    def __init__(self, errors_file: str, errors_machine: str, machine_file: str,
+                 machine_names: Iterable[str]) -> None:
+        self.errors_file = str(errors_file)
+        self.errors_machine = errors_machine
+        self.machine_file = str(machine_file)
+        self.machine_names = tuple(machine_names)
+        super().__init__(
+            f"{self.errors_file} holds the errors of machine {errors_machine!r}, not of "
+            f"{self.machine_file} ({' / '.join(repr(n) for n in self.machine_names)}) (valid: "
+            f"an error file of that machine, or --allow-machine-mismatch to apply it anyway)")

@@ -79,6 +79,7 @@ def _assert_same_report(report: object, reference: object, where: str = "report"
 def test_worker_failure_names_the_line(hu40t_set: MachineSet, tmp_path: Path) -> None:
     """An error raised in a worker process reaches the caller intact; nothing is written."""
     output = tmp_path / "out" / "slot.comp.nc"
+    output.parent.mkdir()  # machtool creates no folders
     with pytest.raises(CompensationError) as caught:
         compensate_program(hu40t_set, SLOT, output,
                            EphemeralOptions(chunk_blocks=4, jobs=2, max_correction_length=1e-6),

@@ -149,6 +149,7 @@ def test_corrections_are_what_was_written(name: str, reports: dict,
 def test_report_is_strict_json(hu40t_set: MachineSet, tmp_path: Path) -> None:
     """The report is written atomically beside the output, strict JSON (no NaN)."""
     report = tmp_path / "sub" / "r.json"
+    report.parent.mkdir()  # machtool creates no folders
     compensate_program(hu40t_set, SLOT, tmp_path / "slot.comp.nc", report=report,
                        progress=False)
     text = report.read_text(encoding="utf-8")

@@ -62,6 +62,7 @@ def _assert_clean(folder: Path, *expected: str) -> None:
 
 def test_correction_too_large(slot: Path, hu40t_set: MachineSet) -> None:
     output = slot.parent / "out" / "slot.comp.nc"
+    output.parent.mkdir()  # machtool creates no folders
     with pytest.raises(CompensationError) as caught:
         compensate_program(hu40t_set, slot, output,
                            EphemeralOptions(max_correction_length=1e-6), progress=False)
@@ -104,10 +105,10 @@ def test_existing_output_kept_on_failure(slot: Path, hu40t_set: MachineSet) -> N
     assert output.read_bytes() == b"previous result\n"
     _assert_clean(slot.parent, "slot.nc", "slot.comp.nc")
     # An unreadable block (a refusal of the reader, late in the program) keeps it too.
-    bad = _write(slot.parent, "bad.nc", slot.read_text().replace("M30;", "G28 Z0.;\nM30;"))
+    bad = _write(slot.parent, "bad.nc", slot.read_text().replace("M30;", "G92 Z0.;\nM30;"))
     with pytest.raises(GcodeError) as caught:
         compensate_program(hu40t_set, bad, output, progress=False)
-    assert "G28" in caught.value.text
+    assert "G92" in caught.value.text
     assert output.read_bytes() == b"previous result\n"
     _assert_clean(slot.parent, "slot.nc", "slot.comp.nc", "bad.nc")
 

@@ -10,18 +10,32 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from machtool.cli.common import add_machine_arguments, load_errors, twist_dict, xacro_arguments
+from machtool.atomic import check_outputs
+from machtool.cli.common import (
+    POSITIVE_MM,
+    add_machine_arguments,
+    check_finite,
+    check_program_file,
+    error_document,
+    integer,
+    json_errors,
+    json_usage,
+    load_errors,
+    number,
+    twist_dict,
+    xacro_arguments,
+)
 from machtool.ephemeral import (
     EphemeralOptions,
     MachineSet,
     ProgramFrame,
     compensate_program,
 )
-from machtool.exceptions import MachtoolError
+from machtool.exceptions import MachtoolError, ProgramMismatchError
 from machtool.gcode import Dialect, ReaderOptions, WriterOptions
-from machtool.machine import load_machine_description
+from machtool.machine import MachineDescription, load_machine_description
 from machtool.units import UM_PER_M, URAD_PER_RAD
-from machtool.verify import verify_program
+from machtool.verify import VerificationResult, verify_program
 from machtool.volumetric import TWIST_NAMES
 
 
@@ -73,14 +87,18 @@ def _add_program_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--passthrough-unknown", action="store_true",
                         help="copy blocks that cannot be interpreted (macros, cycles...) "
                              "unchanged instead of refusing the program")
-    parser.add_argument("--length-decimals", type=int, default=4, metavar="N",
-                        help="decimals of mm values written (default 4, the control's "
+    parser.add_argument("--length-decimals", type=integer(0, 11, "(inch values get one more, "
+                                                               "at most 12)"),
+                        default=4, metavar="N",
+                        help="decimals of mm values written, 0..11 (default 4, the control's "
                              "resolution; inch values get one more)")
-    parser.add_argument("--angle-decimals", type=int, default=5, metavar="N",
-                        help="decimals of degree values written (default 5)")
-    parser.add_argument("--arc-tolerance", type=float, default=0.001, metavar="MM",
-                        help="chord tolerance for linearising G2/G3 arcs [mm] (default 0.001; "
-                             "0 refuses arcs)")
+    parser.add_argument("--angle-decimals", type=integer(0, 12), default=5, metavar="N",
+                        help="decimals of degree values written, 0..12 (default 5)")
+    parser.add_argument("--arc-tolerance",
+                        type=number("a finite length >= 0 [mm] (0 refuses arcs)", minimum=0.0),
+                        default=0.001, metavar="MM",
+                        help="chord tolerance for linearising G2/G3 arcs [mm], finite, >= 0 "
+                             "(default 0.001; 0 refuses arcs)")
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -95,16 +113,27 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("-o", "--output", metavar="FILE",
                         help="output program (default: <program stem>.comp.nc in the current "
                              "directory)")
-    parser.add_argument("--max-segment", type=float, default=8.0, metavar="MM",
-                        help="split feed moves longer than this [mm] (default 8, as the thesis)")
-    parser.add_argument("--max-correction", type=float, default=1.0, metavar="MM",
-                        help="largest allowed linear correction [mm] (default 1)")
-    parser.add_argument("--max-correction-angle", type=float, default=0.1, metavar="DEG",
-                        help="largest allowed rotary correction [deg] (default 0.1)")
+    parser.add_argument("--max-segment",
+                        type=number("a finite length >= 0 [mm] (0: no splitting)", minimum=0.0),
+                        default=8.0, metavar="MM",
+                        help="split feed moves longer than this [mm], finite, >= 0 (default 8, "
+                             "as the thesis; 0: no splitting)")
+    parser.add_argument("--max-correction", type=POSITIVE_MM, default=1.0, metavar="MM",
+                        help="largest allowed linear correction [mm], finite, > 0 (default 1)")
+    parser.add_argument("--max-correction-angle",
+                        type=number("a finite angle > 0 [deg]", above=0.0), default=0.1,
+                        metavar="DEG",
+                        help="largest allowed rotary correction [deg], finite, > 0 "
+                             "(default 0.1)")
     parser.add_argument("--marker", default="(machtool: inserted)",
                         help="comment written on inserted lines")
     parser.add_argument("--report", metavar="FILE.json", help="write a per-point JSON report")
     parser.add_argument("--quiet", action="store_true", help="no summary, no progress bar")
+    parser.add_argument("--jobs", type=integer(0, what="(0: one per core for large programs)"),
+                        default=0, metavar="N",
+                        help="worker processes compensating while the main process reads and "
+                             "writes (default 0: one per core for programs over 5 MB, none "
+                             "below; 1: none)")
     _add_program_options(parser)
     parser.set_defaults(run=run_compensate)
 
@@ -112,10 +141,22 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "verify", help="re-simulate a compensated program against its original",
         description="Residual volumetric error of every point of a compensated program, on the "
                     "actual machine, relative to the original program's cutter locations.")
+    json_usage(parser)
     add_machine_arguments(parser)
     parser.add_argument("--original", required=True, metavar="FILE")
     parser.add_argument("--compensated", required=True, metavar="FILE")
-    parser.add_argument("--json", action="store_true", help="print JSON")
+    parser.add_argument("--tolerance", type=number("a finite length > 0 [µm]", above=0.0),
+                        metavar="UM",
+                        help="largest residual beyond the written resolution [µm] for the "
+                             "program to pass (default: one unit of the last written digit, "
+                             "0.1 µm at 4 mm decimals)")
+    parser.add_argument("--tolerance-angle", type=number("a finite angle > 0 [µrad]",
+                                                         above=0.0),
+                        metavar="URAD",
+                        help="the same for the angular residual [µrad] (default: one unit of "
+                             "the last written degree digit, 0.17 µrad at 5 decimals)")
+    parser.add_argument("--json", action="store_true",
+                        help="print JSON (errors too, as {\"error\": ...})")
     parser.add_argument("--all", action="store_true", help="print every point, not only the "
                         "worst ones")
     _add_program_options(parser)
@@ -141,23 +182,43 @@ def _machines(args: argparse.Namespace) -> MachineSet:
     name = args.machine_option or args.machine
     xacro_args = xacro_arguments(args)
     description = load_machine_description(name, xacro_args=xacro_args)
-    errors = load_errors(args.errors, description.default_errors)
+    errors = load_errors(args, description)
     return MachineSet(name, errors, xacro_args)
+
+
+def _input_files(args: argparse.Namespace, description: MachineDescription, program: Path
+                 ) -> dict[str, str | Path | None]:
+    """Every file a compensate run reads, by the option that names it (none is an output)."""
+    files: dict[str, str | Path | None] = {
+        "--gcode" if args.gcode else "the machine's default_program": program}
+    if args.errors is None:
+        files["the machine's default_errors"] = description.default_errors
+    elif args.errors.lower() != "none":
+        files["--errors"] = args.errors
+    files["--tool-table"] = args.tool_table
+    files["the machine file"] = description.file
+    return files
 
 
 def run_compensate(args: argparse.Namespace) -> int:
     """Compensate a program and print the summary."""
     machines = _machines(args)
     description = machines.description
-    program = args.gcode or description.default_program
+    given = args.gcode is not None
+    program = args.gcode if given else description.default_program
     if program is None:
         raise MachtoolError(f"{description.file} names no example program: give --gcode FILE")
-    program = Path(program)
+    program = check_program_file(program, "--gcode" if given else
+                                 f"the default_program of {description.file}")
     output = Path(args.output) if args.output else Path.cwd() / f"{program.stem}.comp.nc"
+    check_outputs(_input_files(args, description, program),
+                  {"-o" if args.output else "the default output": output,
+                   "--report": args.report})
     if args.max_segment < 0:
         raise MachtoolError(f"--max-segment {args.max_segment}: must be >= 0 (0: no splitting)")
     options = _options(
         args, max_segment=args.max_segment, max_correction_length=args.max_correction,
+        jobs=args.jobs,
         max_correction_angle=args.max_correction_angle,
         writer=WriterOptions(marker=args.marker, length_decimals=args.length_decimals,
                              inch_decimals=args.length_decimals + 1,
@@ -185,16 +246,111 @@ def run_compensate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _verdict(args: argparse.Namespace, result: VerificationResult) -> dict:
+    """The pass/fail part of the verify report (µm, µrad)."""
+    tolerance_length = None if args.tolerance is None else args.tolerance / UM_PER_M
+    tolerance_angle = None if args.tolerance_angle is None else args.tolerance_angle / URAD_PER_RAD
+    bad = result.out_of_tolerance(tolerance_length, tolerance_angle)
+    far = result.beyond_resolution
+    failures = [{"line": int(result.lines[k]), "original_line": int(result.original_lines[k]),
+                 "beyond_resolution_length": float(np.linalg.norm(far[k, :3]) * UM_PER_M),
+                 "beyond_resolution_angle": float(np.linalg.norm(far[k, 3:]) * URAD_PER_RAD)}
+                for k in bad]
+    length = (args.tolerance if args.tolerance is not None
+              else float(np.min(result.resolution[:, 0], initial=np.inf)) * UM_PER_M)
+    angle = (args.tolerance_angle if args.tolerance_angle is not None
+             else float(np.min(result.resolution[:, 1], initial=np.inf)) * URAD_PER_RAD)
+    return {
+        "passed": not bad.size and not result.feed_changes and not result.line_changes,
+        "tolerance": {"length": length if np.isfinite(length) else None,
+                      "angle": angle if np.isfinite(angle) else None,
+                      "default": args.tolerance is None and args.tolerance_angle is None},
+        "nothing_compensated": result.nothing_compensated,
+        "not_judged_points": int(np.count_nonzero(~result.pose_known)),
+        "failures": failures,
+        "feed_changes": [{"line": c.line, "original_line": c.original_line,
+                          "original": c.original, "compensated": c.compensated}
+                         for c in result.feed_changes],
+        "line_changes": [{"kind": c.kind, "line": c.line, "text": c.text}
+                         for c in result.line_changes],
+    }
+
+
+def _count(n: int, noun: str) -> str:
+    return f"{n} {noun}{'' if n == 1 else 's'}"
+
+
+def _print_verdict(args: argparse.Namespace, verdict: dict) -> None:
+    """The last lines of the text report: what failed, by line, then PASS or FAIL."""
+    if verdict["nothing_compensated"]:
+        print(f"nothing was compensated: every motion point of {args.compensated} is the "
+              f"original's")
+    if verdict["not_judged_points"]:
+        print(f"{verdict['not_judged_points']} points are not judged: the original does not "
+              "state their pose yet (a linear axis not commanded in absolute mode), so a "
+              "compensation writes them unchanged")
+    failures = verdict["failures"]
+    for failure in failures[:10]:
+        print(f"out of tolerance: line {failure['line']} (original line "
+              f"{failure['original_line']}): {failure['beyond_resolution_length']:.4g} µm, "
+              f"{failure['beyond_resolution_angle']:.4g} µrad beyond the written resolution")
+    if len(failures) > 10:
+        print(f"... and {len(failures) - 10} more points out of tolerance")
+    for change in verdict["feed_changes"]:
+        print(f"feed changed: line {change['line']} F{change['compensated']} (original line "
+              f"{change['original_line']} F{change['original']})")
+    for change in verdict["line_changes"]:
+        where = "original" if change["kind"] == "missing" else "compensated"
+        print(f"{change['kind']} line: {where} line {change['line']}: {change['text']!r}")
+    tolerance = verdict["tolerance"]
+    limits = f"{tolerance['length']:.4g} µm" if tolerance["length"] is not None else "-"
+    if tolerance["angle"] is not None:
+        limits += f", {tolerance['angle']:.4g} µrad"
+    if tolerance["default"]:
+        limits += " (one unit of the last written digit)"
+    if verdict["passed"]:
+        print(f"PASS: every judged point within {limits} beyond the written resolution; "
+              "feeds and other lines unchanged")
+    else:
+        what = []
+        if failures:
+            what.append(f"{_count(len(failures), 'point')} beyond {limits} (first: line "
+                        f"{failures[0]['line']})")
+        if verdict["feed_changes"]:
+            what.append(f"{_count(len(verdict['feed_changes']), 'feed')} changed")
+        if verdict["line_changes"]:
+            what.append(f"{_count(len(verdict['line_changes']), 'line')} missing or added")
+        print("FAIL: " + "; ".join(what))
+
+
+@json_errors
 def run_verify(args: argparse.Namespace) -> int:
-    """Print the residual twist per point and the worst."""
+    """Print the residual twist per point and the verdict; exit status 0 if the compensated
+    program passes, 1 if it fails (out of tolerance, changed feeds, missing or extra lines)."""
     machines = _machines(args)
-    result = verify_program(machines, args.original, args.compensated, _options(args))
+    original = check_program_file(args.original, "--original")
+    compensated = check_program_file(args.compensated, "--compensated")
+    try:
+        result = verify_program(machines, original, compensated, _options(args))
+    except ProgramMismatchError as error:
+        if args.json:
+            json.dump({"passed": False, "mismatch": error_document(error)}, sys.stdout,
+                      indent=1)
+            print()
+        else:
+            print(f"machtool verify: {compensated} against {original}")
+            print(f"FAIL: the programs do not match: {error}")
+        return 1
+    check_finite(np.concatenate((result.before.ravel(), result.residual.ravel(),
+                                 result.beyond_resolution.ravel())), "residual twist",
+                 str(compensated), machines.errors)
     scale = np.array([UM_PER_M] * 3 + [URAD_PER_RAD] * 3)
     rows = []
     for k in range(len(result.lines)):
         rows.append({
             "line": int(result.lines[k]), "original_line": int(result.original_lines[k]),
             "inserted": bool(result.inserted[k]), "unchanged": bool(result.unchanged[k]),
+            "judged": bool(result.pose_known[k]),
             "before": twist_dict(result.before[k]),
             "residual": twist_dict(result.residual[k]),
             "compensable": twist_dict(result.compensable[k]),
@@ -210,18 +366,20 @@ def run_verify(args: argparse.Namespace) -> int:
     far = result.beyond_resolution * scale
     beyond_length = float(np.max(np.linalg.norm(far[changed, :3], axis=1), initial=0.0))
     beyond_angle = float(np.max(np.linalg.norm(far[changed, 3:], axis=1), initial=0.0))
-    document = {"units": {"length": "um", "angle": "urad"}, "points": rows,
+    verdict = _verdict(args, result)
+    document = {"units": {"length": "um", "angle": "urad"}, **verdict, "points": rows,
                 "unchanged_points": int(np.count_nonzero(result.unchanged)),
                 "worst": {"compensable_length": worst_length, "compensable_angle": worst_angle,
                           "beyond_resolution_length": beyond_length,
                           "beyond_resolution_angle": beyond_angle,
                           "uncompensable_angle": unc,
                           "line": rows[result.worst]["line"] if result.worst >= 0 else None}}
+    status = 0 if verdict["passed"] else 1
     if args.json:
-        json.dump(document, sys.stdout, indent=1)
+        json.dump(document, sys.stdout, indent=1, allow_nan=False)
         print()
-        return 0
-    print(f"machtool verify: {args.compensated} against {args.original}: {len(rows)} points")
+        return status
+    print(f"machtool verify: {compensated} against {original}: {len(rows)} points")
     header = "  ".join(f"{n:>9}" for n in TWIST_NAMES)
     print(f"{'line':>7} {'orig':>7} {'ins':>3}  residual (µm, µrad): {header}  compensable")
     order = range(len(rows)) if args.all else sorted(
@@ -237,10 +395,12 @@ def run_verify(args: argparse.Namespace) -> int:
           f"(normal to both rotary axes): {unc:.3f} µrad")
     print(f"beyond the written resolution ({args.length_decimals} mm / {args.angle_decimals} "
           f"degree decimals): {beyond_length:.2e} µm, {beyond_angle:.2e} µrad")
-    if np.any(result.unchanged):
-        print(f"{int(np.count_nonzero(result.unchanged))} points are the original's unchanged "
-              "(not compensated); their residual is the full error")
-    return 0
+    judged_unchanged = int(np.count_nonzero(result.unchanged & result.pose_known))
+    if judged_unchanged and not result.nothing_compensated:
+        print(f"{judged_unchanged} judged points are the original's unchanged (not "
+              "compensated); their residual is the full error")
+    _print_verdict(args, verdict)
+    return status
 
 
 __all__ = ["load_tool_table", "register", "run_compensate", "run_verify"]
