@@ -9,13 +9,23 @@ on that segment (in axis space, or in program space for TCP programs). The resid
 compensated point is the volumetric error twist of the actual machine at the compensated command
 relative to the target's DCL, split into its compensable part and the rotation the axes cannot
 produce (:func:`machtool.compensation.split_residual`).
+
+The verdict (:meth:`VerificationResult.passed`): every point whose pose the original program
+states (every linear axis commanded in absolute mode, as
+:func:`machtool.ephemeral.compensate_program` requires before it compensates) has a
+residual *beyond the written resolution* within the tolerance (default: one unit of the last
+written digit, 0.1 µm and 10⁻⁵° at 4 / 5 decimals); no feed changed (under G93 the parts of
+a split move must take the original's time); and the lines that move nothing are the
+original's, in order.
 """
 
 from __future__ import annotations
 
+import difflib
+import math
 import os
 import warnings
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -23,9 +33,51 @@ import qpsolvers
 from qpsolvers.warnings import SparseConversionWarning
 
 from machtool.compensation import split_residual
-from machtool.ephemeral import EphemeralOptions, MachineSet, PointCompensator
-from machtool.exceptions import GcodeError
-from machtool.gcode import BlockKind, ProgramReader
+from machtool.ephemeral import (
+    EphemeralOptions,
+    MachineSet,
+    PointCompensator,
+    _KnownAxes,
+    _tool_length,
+)
+from machtool.exceptions import ProgramMismatchError
+from machtool.gcode import BlockKind, FeedMode, ProgramReader
+from machtool.units import MM_PER_M
+
+
+@dataclass(frozen=True)
+class FeedChange:
+    """A feed that the compensated program changed.
+
+    Attributes:
+        line: Line in the compensated program.
+        original_line: Line of the original block.
+        original: The original's F (as the reader gives it: mm/min, mm/rev, or 1/min under
+            G93), or None if unset.
+        compensated: The compensated program's F there (under G93: the time of the parts, as
+            an inverse time).
+    """
+
+    line: int
+    original_line: int
+    original: float | None
+    compensated: float | None
+
+
+@dataclass(frozen=True)
+class LineChange:
+    """A line that moves nothing, present in one program and not in the other.
+
+    Attributes:
+        kind: ``"missing"`` (an original line the compensated program lacks) or ``"extra"`` (a
+            compensated line the original lacks).
+        line: Its line number, in the original (missing) or the compensated program (extra).
+        text: The line.
+    """
+
+    kind: str
+    line: int
+    text: str
 
 
 @dataclass(frozen=True)
@@ -46,6 +98,13 @@ class VerificationResult:
         beyond_resolution: The compensable residual that no change of the written words within
             half their last digit could produce [m, rad], (M, 6): what is left once the rounding
             of the output is accounted for (zero for a file as good as its resolution allows).
+        pose_known: Whether the original program states the pose of the point's target (every
+            linear axis commanded in absolute mode); the others are written unchanged by the
+            compensation and not judged, (M,).
+        resolution: One unit of the last written digit of the point's linear and rotary words
+            [m, rad], (M, 2): the default tolerance.
+        feed_changes: Feeds the compensated program changed.
+        line_changes: Lines that move nothing, missing from or added to the compensated program.
     """
 
     lines: np.ndarray
@@ -57,6 +116,43 @@ class VerificationResult:
     uncompensable: np.ndarray
     unchanged: np.ndarray
     beyond_resolution: np.ndarray
+    pose_known: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
+    resolution: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    feed_changes: tuple[FeedChange, ...] = ()
+    line_changes: tuple[LineChange, ...] = ()
+
+    @property
+    def nothing_compensated(self) -> bool:
+        """Whether every motion point of the compensated program is the original's."""
+        return bool(np.all(self.unchanged))
+
+    def out_of_tolerance(self, tolerance_length: float | None = None,
+                         tolerance_angle: float | None = None) -> np.ndarray:
+        """Points of stated pose whose residual beyond the written resolution is too large.
+
+        Args:
+            tolerance_length: Largest |(EXV, EYV, EZV)| beyond the resolution [m]; None: one
+                unit of the last written digit of the point's linear words (``resolution``).
+            tolerance_angle: Largest |(EAV, EBV, ECV)| beyond it [rad]; None: one unit of the
+                last written digit of its rotary words.
+
+        Returns:
+            Their indices, worst (largest length excess relative to its tolerance) first.
+        """
+        length = np.linalg.norm(self.beyond_resolution[:, :3], axis=1)
+        angle = np.linalg.norm(self.beyond_resolution[:, 3:], axis=1)
+        limit_length = self.resolution[:, 0] if tolerance_length is None else tolerance_length
+        limit_angle = self.resolution[:, 1] if tolerance_angle is None else tolerance_angle
+        ratio = np.maximum(length / limit_length, angle / limit_angle)
+        bad = np.flatnonzero(self.pose_known & ~(ratio <= 1.0))  # NaN fails
+        return bad[np.argsort(-np.nan_to_num(ratio[bad], nan=np.inf), kind="stable")]
+
+    def passed(self, tolerance_length: float | None = None,
+               tolerance_angle: float | None = None) -> bool:
+        """The verdict: no point out of tolerance (:meth:`out_of_tolerance`), no feed changed,
+        no line that moves nothing added or lost."""
+        return (not self.out_of_tolerance(tolerance_length, tolerance_angle).size
+                and not self.feed_changes and not self.line_changes)
 
     @property
     def worst(self) -> int:
@@ -66,31 +162,149 @@ class VerificationResult:
         return int(np.argmax(norms)) if np.any(~self.unchanged) else -1
 
 
-def _motion_points(path: Path, options: EphemeralOptions, axes: tuple[str, ...]
-                   ) -> tuple[np.ndarray, np.ndarray, list[float | None], np.ndarray]:
-    """All motion points [mm, deg] of a program, their lines, tool lengths [mm] and whether
-    they were written in inches."""
+@dataclass
+class _Program:
+    """What verification reads of a program: its motion points and the lines that move nothing.
+
+    Attributes:
+        points: Motion points [mm, deg], (N, n).
+        lines: Line of each point, (N,).
+        texts: Text of each point's line, (N,).
+        tools: Tool length of each point [mm], or None for the machine's default.
+        inch: Whether each point was written in inches, (N,).
+        feeds: F in effect at each point (NaN if unset), (N,).
+        inverse_time: Whether the point's block is under G93, (N,).
+        known: Whether the point's pose is stated (see :class:`VerificationResult`), (N,).
+        others: (line, text) of every block that moves nothing, in order.
+    """
+
+    points: np.ndarray
+    lines: np.ndarray
+    texts: list[str]
+    tools: list[float | None]
+    inch: np.ndarray
+    feeds: np.ndarray
+    inverse_time: np.ndarray
+    known: np.ndarray
+    others: list[tuple[int, str]]
+
+
+def _read_program(path: Path, options: EphemeralOptions, axes: tuple[str, ...],
+                  rotary: np.ndarray) -> _Program:
+    """Read a program for verification (the compensation's reader, options and rule for a
+    stated pose: :class:`machtool.ephemeral._KnownAxes`)."""
     reader_options = options.reader_options
+    assumed = [a for a, r in zip(axes, rotary, strict=True) if r] \
+        if options.rotary_start_known else []
+    pose = _KnownAxes(axes, assumed)
     points: list[tuple[float, ...]] = []
     lines: list[int] = []
+    texts: list[str] = []
     tools: list[float | None] = []
     inch: list[bool] = []
+    feeds: list[float] = []
+    inverse: list[bool] = []
+    known: list[bool] = []
+    others: list[tuple[int, str]] = []
     with open(path, encoding="utf-8", errors="surrogateescape", newline="") as stream:
         reader = ProgramReader(stream, axes=axes, file=str(path), options=reader_options)
         for block in reader.blocks():
             if block.kind is not BlockKind.MOTION:
+                pose.forget(block)
+                others.append((block.line, block.text))
                 continue
-            tool = options.tool_length
-            if tool is None and block.tool is not None:
-                tool = options.tool_table.get(block.tool)
+            was_unknown = bool(pose.missing)
+            stated = pose.known(block) and not (was_unknown and len(block.points) > 1)
+            length = _tool_length(block.tool, options, block.line)  # the compensator's rule
+            tool = None if math.isnan(length) else length
+            feed = math.nan if block.feed is None else float(block.feed)
             for point in block.points:
                 points.append(point)
                 lines.append(block.line)
+                texts.append(block.text)
                 tools.append(tool)
                 inch.append(block.inch)
-    if not points:
-        return np.empty((0, len(axes))), np.empty(0, dtype=int), [], np.empty(0, dtype=bool)
-    return np.array(points), np.array(lines), tools, np.array(inch)
+                feeds.append(feed)
+                inverse.append(block.feed_mode is FeedMode.INVERSE_TIME)
+                known.append(stated)
+    shape = (len(points), len(axes))
+    return _Program(np.array(points, dtype=float).reshape(shape),
+                    np.array(lines, dtype=np.int64), texts, tools,
+                    np.array(inch, dtype=bool), np.array(feeds), np.array(inverse, dtype=bool),
+                    np.array(known, dtype=bool), others)
+
+
+def _line_changes(original: list[tuple[int, str]], compensated: list[tuple[int, str]],
+                  limit: int = 20) -> tuple[LineChange, ...]:
+    """Lines that move nothing, in one program and not in the other (at most ``limit``)."""
+    a = [text for _, text in original]
+    b = [text for _, text in compensated]
+    if a == b:
+        return ()
+    changes: list[LineChange] = []
+    if len(a) + len(b) > 40000:  # difflib is quadratic at worst: name the first difference
+        k = next(i for i in range(min(len(a), len(b)) + 1)
+                 if i == len(a) or i == len(b) or a[i] != b[i])
+        if k < len(a):
+            changes.append(LineChange("missing", *original[k]))
+        if k < len(b):
+            changes.append(LineChange("extra", *compensated[k]))
+        return tuple(changes)
+    for tag, i1, i2, j1, j2 in difflib.SequenceMatcher(None, a, b, autojunk=False).get_opcodes():
+        if tag in ("delete", "replace"):
+            changes += [LineChange("missing", *original[i]) for i in range(i1, i2)]
+        if tag in ("insert", "replace"):
+            changes += [LineChange("extra", *compensated[j]) for j in range(j1, j2)]
+    return tuple(changes[:limit])
+
+
+def _feed_changes(original: _Program, compensated: _Program, target: np.ndarray,
+                  unit: float, limit: int = 20) -> tuple[FeedChange, ...]:
+    """Feeds the compensated program changed.
+
+    ``target[j]`` is the original point whose segment (or end) compensated point ``j`` is.
+    Under G94/G95 every part of an original move keeps its F (within the written resolution).
+    Under G93 the parts of a move must together take the original's time: the sum of the
+    parts' 1/F equals the original's 1/F, within the rounding of the written numbers
+    (``unit``: one unit of the last written digit of F, in the reader's units).
+    """
+    changes: list[FeedChange] = []
+    orig_feed = original.feeds[target]
+    comp_feed = compensated.feeds
+    plain = ~original.inverse_time[target]
+    same = (np.isnan(orig_feed) & np.isnan(comp_feed)) | (
+        np.abs(comp_feed - orig_feed) <= 0.5 * unit + 1e-9 * np.abs(orig_feed))
+    for j in np.flatnonzero(plain & ~same)[:limit]:
+        changes.append(_feed_change(original, compensated, target, int(j), comp_feed[j]))
+    inverse = np.flatnonzero(~plain)
+    if inverse.size:
+        # Group the parts by the original block (its line).
+        blocks = original.lines[target[inverse]]
+        for line in np.unique(blocks):
+            parts = inverse[blocks == line]
+            f_orig = original.feeds[target[parts[-1]]]
+            f_parts = comp_feed[parts]
+            if not (np.all(f_parts > 0) and f_orig > 0):  # no usable F (a G0): F kept?
+                if not np.all((f_parts == f_orig) | (np.isnan(f_parts) & np.isnan(f_orig))):
+                    changes.append(_feed_change(original, compensated, target, int(parts[0]),
+                                                float(f_parts[0])))
+                continue
+            time = float(np.sum(1.0 / f_parts))
+            slack = float(np.sum(0.5 * unit / f_parts**2)) + 1e-9 / f_orig
+            if abs(time - 1.0 / f_orig) > slack:
+                changes.append(_feed_change(original, compensated, target, int(parts[0]),
+                                            1.0 / time))
+            if len(changes) >= limit:
+                break
+    return tuple(changes[:limit])
+
+
+def _feed_change(original: _Program, compensated: _Program, target: np.ndarray, j: int,
+                 value: float) -> FeedChange:
+    orig = original.feeds[target[j]]
+    return FeedChange(int(compensated.lines[j]), int(original.lines[target[j]]),
+                      None if math.isnan(orig) else float(orig),
+                      None if math.isnan(value) else float(value))
 
 
 def _nearest_on_path(machine, compensator: PointCompensator, Qc: np.ndarray, start: np.ndarray,
@@ -259,44 +473,54 @@ def verify_program(
             intermediate point is chosen along its segment [mm].
 
     Returns:
-        The residuals.
+        The residuals and what else differs (feeds, lines that move nothing).
 
     Raises:
-        GcodeError: If a program cannot be read or the two programs do not match.
+        GcodeError: If a program cannot be read.
+        ProgramMismatchError: If the motion lines of the two programs do not match (naming the
+            first line without a counterpart).
     """
     options = options or EphemeralOptions()
     compensator = PointCompensator(machines, options)
     axes = compensator.axis_names
     rotary = compensator.rotary
-    P, p_lines, p_tools, _ = _motion_points(Path(original), options, axes)
-    C, c_lines, _, c_inch = _motion_points(Path(compensated), options, axes)
+    original_program = _read_program(Path(original), options, axes, rotary)
+    compensated_program = _read_program(Path(compensated), options, axes, rotary)
+    P, p_lines, p_tools = original_program.points, original_program.lines, original_program.tools
+    C, c_lines, c_inch = (compensated_program.points, compensated_program.lines,
+                          compensated_program.inch)
     scale = np.where(rotary, match_angle, match_length)
     matched = np.full(len(C), -1)   # original point index of a matched point
     segment = np.full(len(C), -1)   # original point index ending the segment of an inserted one
     i = 0  # next original point
     for j in range(len(C)):
         if i >= len(P):
-            raise GcodeError(str(compensated), int(c_lines[j]), "",
-                             "more motion points than the original program can explain")
+            raise ProgramMismatchError(
+                str(compensated), int(c_lines[j]), compensated_program.texts[j],
+                "a motion line the original program does not have (every original motion "
+                "point is matched before it)")
         if np.all(np.abs(C[j] - P[i]) <= scale):
             matched[j] = i
             i += 1
         else:
             segment[j] = i
     if i != len(P):
-        raise GcodeError(str(compensated), int(c_lines[-1]) if len(c_lines) else 0, "",
-                         f"{len(P) - i} motion points of the original program have no "
-                         "compensated counterpart")
+        last = f"line {int(c_lines[-1])}" if len(c_lines) else "no motion line"
+        raise ProgramMismatchError(
+            str(original), int(p_lines[i]), original_program.texts[i],
+            f"this motion line and {len(P) - i - 1} after it have no counterpart in "
+            f"{compensated} (matched up to its {last}; a compensated point matches within "
+            f"{match_length:g} mm / {match_angle:g} deg)")
     inserted = segment >= 0
-    original_lines = p_lines[np.where(inserted, segment, matched)]
+    target = np.where(inserted, segment, matched)
+    original_lines = p_lines[target]
     starts = np.vstack((P[:1], P[:-1]))  # start of the segment ending at each original point
     before = np.empty((len(C), 6))
     residual = np.empty((len(C), 6))
     compensable = np.empty((len(C), 6))
     uncompensable = np.empty((len(C), 6))
     beyond = np.empty((len(C), 6))
-    tool_by_line = dict(zip(p_lines.tolist(), p_tools, strict=True))
-    tool_keys = [tool_by_line.get(int(line)) for line in original_lines]
+    tool_keys = [p_tools[t] for t in target]
     for tool in set(tool_keys):
         mask = np.array([t == tool for t in tool_keys])
         machine = machines.get(tool)
@@ -320,5 +544,14 @@ def verify_program(
     unchanged = np.zeros(len(C), dtype=bool)
     ends = matched >= 0
     unchanged[ends] = np.all(C[ends] == P[matched[ends]], axis=1)
-    return VerificationResult(c_lines, original_lines, inserted, before, residual, compensable,
-                              uncompensable, unchanged, beyond)
+    half = _half_units(options, rotary, c_inch)
+    resolution = np.column_stack((
+        2.0 * np.min(np.where(rotary, np.inf, half), axis=1, initial=np.inf) / MM_PER_M,
+        np.radians(2.0 * np.min(np.where(rotary, half, np.inf), axis=1, initial=np.inf))))
+    writer = options.writer
+    feed_unit = max(10.0 ** -writer.length_decimals, 25.4 * 10.0 ** -writer.inch_decimals)
+    return VerificationResult(
+        c_lines, original_lines, inserted, before, residual, compensable, uncompensable,
+        unchanged, beyond, pose_known=original_program.known[target], resolution=resolution,
+        feed_changes=_feed_changes(original_program, compensated_program, target, feed_unit),
+        line_changes=_line_changes(original_program.others, compensated_program.others))

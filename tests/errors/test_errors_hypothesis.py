@@ -163,13 +163,16 @@ def test_valid_documents_load(case: tuple[dict[str, Any], dict[str, Any]]) -> No
     document, expected = case
     # Error files are read with YAML 1.2 floats ("0E0" is a number): write strings that look
     # like one quoted, as a user must.
+    # Values up to 1e4 in any unit (10 km in metres): far beyond a plausible machine error,
+    # which the loader refuses unless allowed; the conversions are tested here.
     text = yaml.dump(document, Dumper=_Yaml12Dumper, allow_unicode=True)
-    errors = loads_error_yaml(text, file="gen.yaml")
+    errors = loads_error_yaml(text, file="gen.yaml", allow_large=True)
     _check(errors, expected)
     # and write back exactly
-    assert loads_error_yaml(dumps_error_yaml(errors)) == errors
+    assert loads_error_yaml(dumps_error_yaml(errors), allow_large=True) == errors
     assert loads_error_yaml(dumps_error_yaml(
-        errors, length_unit=expected["length"], angle_unit=expected["angle"])) == errors
+        errors, length_unit=expected["length"], angle_unit=expected["angle"]),
+        allow_large=True) == errors
 
 
 # --- corruption ------------------------------------------------------------------------------

@@ -133,7 +133,7 @@ def test_xyzac_example() -> None:
         ("µm", "µrad", -103, -30, -1.03e-4, -3e-5),
         ("mm", "mrad", -0.103, -0.03, -1.03e-4, -3e-5),
         ("m", "rad", -1.03e-4, -3e-5, -1.03e-4, -3e-5),
-        ("in", "deg", 1, 1, 0.0254, math.pi / 180),
+        ("in", "deg", 0.001, 0.01, 2.54e-5, math.pi / 18000),  # 1 in, 1° are implausible
         ("um", "arcsec", 1, 1, 1e-6, math.pi / 648000),
     ],
 )

@@ -1,34 +1,118 @@
-"""Shared pieces of the command line: loading a machine and its errors, axis words, units."""
+"""Shared pieces of the command line: option types, loading a machine and its errors, axis words,
+units, JSON errors."""
 
 from __future__ import annotations
 
 import argparse
+import functools
+import json
+import logging
 import math
-from collections.abc import Sequence
+import os
+import stat
+from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import Any, NoReturn
 
 import numpy as np
 
-from machtool.errors.errorset import ErrorSet
+from machtool.errors.errorset import ErrorSet, InvalidErrorSetError
 from machtool.errors.io import load_error_file
-from machtool.exceptions import AxisValueError, GcodeError, MachtoolError
+from machtool.exceptions import (
+    AxisValueError,
+    ErrorFileError,
+    GcodeError,
+    MachineDescriptionError,
+    MachtoolError,
+    ProgramFileError,
+)
 from machtool.gcode import lex_line
-from machtool.machine import Machine, load_machine_description
+from machtool.machine import Machine, MachineDescription, load_machine_description
 from machtool.units import DEG_PER_RAD, MM_PER_M, UM_PER_M, URAD_PER_RAD
 from machtool.volumetric import TWIST_NAMES
 
+logger = logging.getLogger(__name__)
+
+# --------------------------------------------------------------------------------------------
+# Option types: argparse prints ``argument --option: <message>`` with the usage, and exits 2.
+
+
+def number(valid: str, *, minimum: float | None = None, above: float | None = None,
+           maximum: float | None = None) -> Callable[[str], float]:
+    """An argparse ``type=`` for a finite number in a domain.
+
+    Args:
+        valid: What is valid, for the message, e.g. ``"a finite length > 0 [mm]"``.
+        minimum: Smallest valid value (inclusive), or None.
+        above: The value must be greater than this (exclusive), or None.
+        maximum: Largest valid value (inclusive), or None.
+
+    Returns:
+        The converter; it raises :class:`argparse.ArgumentTypeError` for text that is not a
+        number, NaN, ±inf or a value outside the domain.
+    """
+
+    def convert(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not a number (valid: {valid})"
+                                             ) from None
+        if (not math.isfinite(value) or (minimum is not None and value < minimum)
+                or (above is not None and value <= above)
+                or (maximum is not None and value > maximum)):
+            raise argparse.ArgumentTypeError(f"{text!r} is out of range (valid: {valid})")
+        return value
+
+    convert.__name__ = "number"
+    return convert
+
+
+def integer(minimum: int, maximum: int | None = None, what: str = "") -> Callable[[str], int]:
+    """An argparse ``type=`` for an integer in ``[minimum, maximum]`` (``maximum`` None: no
+    upper bound); ``what`` is appended to the message."""
+    valid = (f"an integer {minimum}..{maximum}" if maximum is not None
+             else f"an integer >= {minimum}") + (f" {what}" if what else "")
+
+    def convert(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not an integer (valid: {valid})"
+                                             ) from None
+        if value < minimum or (maximum is not None and value > maximum):
+            raise argparse.ArgumentTypeError(f"{text!r} is out of range (valid: {valid})")
+        return value
+
+    convert.__name__ = "integer"
+    return convert
+
+
+#: ``--tool-length``, ``--max-correction``: a length that must be positive [mm].
+POSITIVE_MM = number("a finite length > 0 [mm]", above=0.0)
+
+
+# --------------------------------------------------------------------------------------------
+# The machine and its errors
+
 
 def add_machine_arguments(parser: argparse.ArgumentParser) -> None:
-    """The machine, its error file and the tool length."""
+    """The machine, its error file (and the consents about it) and the tool length."""
     parser.add_argument("machine", nargs="?", default="hu40t",
                         help="machine file: path, or name/stem in machines/ (default: hu40t)")
     parser.add_argument("--urdf", dest="machine_option", metavar="MACHINE",
                         help="same as the positional MACHINE")
     parser.add_argument("--errors", metavar="FILE",
-                        help="error-parameter YAML file (default: the machine's default_errors; "
-                             "'none' for the error-free machine)")
-    parser.add_argument("--tool-length", type=float, metavar="MM",
-                        help="tool length [mm] (default: the machine file's)")
+                        help="error-parameter YAML file (default: the machine's default_errors, "
+                             "which must exist; 'none' for the error-free machine)")
+    parser.add_argument("--allow-machine-mismatch", action="store_true",
+                        help="apply an error file whose 'machine:' names another machine "
+                             "(refused by default)")
+    parser.add_argument("--allow-large-errors", action="store_true",
+                        help="accept link errors and error motions above 1 mm or 10 mrad "
+                             "(refused by default as a likely unit mistake)")
+    parser.add_argument("--tool-length", type=POSITIVE_MM, metavar="MM",
+                        help="tool length [mm], finite and > 0 (default: the machine file's)")
     parser.add_argument("--xacro-arg", dest="xacro_args", action="append", default=None,
                         metavar="NAME=VALUE",
                         help="a xacro argument of the machine file, e.g. "
@@ -55,28 +139,147 @@ def xacro_arguments(args: argparse.Namespace) -> dict[str, str]:
 
 
 def load_machine(args: argparse.Namespace) -> Machine:
-    """Machine and errors from parsed arguments."""
+    """Machine and errors from parsed arguments (see :func:`load_errors`)."""
     name = args.machine_option or args.machine
     tool_length = None if args.tool_length is None else args.tool_length / MM_PER_M
     description = load_machine_description(name, tool_length=tool_length,
                                            xacro_args=xacro_arguments(args))
-    return Machine(description, load_errors(args.errors, description.default_errors))
+    return Machine(description, load_errors(args, description))
 
 
-def load_errors(option: str | None, default: Path | None) -> ErrorSet:
-    """The error set named on the command line, the machine's default, or zero."""
-    if option is not None and option.lower() == "none":
+def load_errors(args: argparse.Namespace, description: MachineDescription) -> ErrorSet:
+    """The error set of a command: ``--errors FILE``, ``--errors none`` (the error-free
+    machine), or the machine file's ``default_errors``.
+
+    The set must fit the machine: an error file whose ``machine:`` names another machine is
+    refused unless ``--allow-machine-mismatch``; errors above 1 mm / 10 mrad (also error motions
+    over the machine's travel) are refused unless ``--allow-large-errors``.
+
+    Raises:
+        MachineDescriptionError: Without ``--errors``, if the machine file names no default
+            error file, or one that does not exist (never silently the error-free machine).
+        ErrorFileError: If the file is invalid.
+        MachineMismatchError: See above.
+        InvalidErrorSetError: For an implausibly large error motion.
+    """
+    option = args.errors
+    allow_large = bool(getattr(args, "allow_large_errors", False))
+    if option is not None and option.strip().lower() == "none":
         return ErrorSet.zero()
     if option is not None:
-        return load_error_file(option)
-    if default is not None and default.is_file():
-        return load_error_file(default)
-    return ErrorSet.zero()
+        errors = load_error_file(option, allow_large=allow_large)
+    else:
+        default = description.default_errors
+        if default is None:
+            raise MachineDescriptionError(
+                description.file, "names no default error file (default_errors)",
+                "--errors FILE, or --errors none for the error-free machine")
+        if not default.is_file():
+            raise MachineDescriptionError(
+                description.file, f"its default error file {str(default)!r} (default_errors, "
+                "relative to the machine file) " + ("is not a file" if default.exists()
+                                                    else "does not exist"),
+                "the error file at that path, or --errors FILE, or --errors none for the "
+                "error-free machine")
+        errors = load_error_file(default, allow_large=allow_large)
+    errors.check_machine(description.names, description.file,
+                         allow_mismatch=bool(getattr(args, "allow_machine_mismatch", False)))
+    if not allow_large:
+        try:
+            errors.check_magnitudes({a.name: (a.lower, a.upper) for a in description.axes})
+        except InvalidErrorSetError as error:  # an error motion, over the machine's travel
+            raise ErrorFileError(errors.source or "<errors>", error.entry,
+                                 f"{error.reason} (over the travel of {description.file})",
+                                 error.valid) from None
+    return errors
+
+
+def check_program_file(path: str | os.PathLike[str], option: str) -> Path:
+    """A program file named on the command line, checked before anything is read or written.
+
+    Args:
+        path: The path as given.
+        option: The option that named it, for the message (``"--gcode"``).
+
+    Returns:
+        The path.
+
+    Raises:
+        ProgramFileError: For ``-`` (standard input is not read: the input must be a file, as
+            the output is written beside nothing but a file), an empty name, a missing path, a
+            directory, or anything that is not a regular file (``/dev/null``, a FIFO).
+    """
+    text = os.fspath(path)
+    if text == "-":
+        raise ProgramFileError(text, option, "standard input is not read; give a file")
+    if not text.strip():
+        raise ProgramFileError(text, option, "empty file name")
+    try:
+        mode = os.stat(text).st_mode
+    except FileNotFoundError:
+        raise ProgramFileError(text, option, "no such file") from None
+    except OSError as error:
+        raise ProgramFileError(text, option, f"cannot be read: {error.strerror}") from None
+    if stat.S_ISDIR(mode):
+        raise ProgramFileError(text, option, "is a directory")
+    if not stat.S_ISREG(mode):
+        raise ProgramFileError(text, option, "is not a regular file (a device, FIFO or socket)")
+    return Path(text)
+
+
+# --------------------------------------------------------------------------------------------
+# Axis words
+
+
+def read_axis_words(text: str, axis_names: Sequence[str]) -> np.ndarray:
+    """Axis values as written, e.g. ``"X60 Y-15 Z20 B90 C0"``, read by the G-code lexer.
+
+    Args:
+        text: Words in mm and degrees; omitted axes are 0.
+        axis_names: The machine's axis letters.
+
+    Returns:
+        The values [mm, deg] in machine order, each the number as written (``C30`` is 30.0).
+
+    Raises:
+        AxisValueError: For text that is not axis words of this machine.
+    """
+    try:
+        lexed = lex_line(text.strip())
+    except GcodeError as error:
+        raise AxisValueError(text, f"{error.reason}; expected words like 'X60 B90' for axes "
+                             f"{' '.join(axis_names)}") from error
+    values = np.zeros(len(axis_names))
+    seen: set[str] = set()
+    letters, numbers = list(lexed.letters), list(lexed.numbers)
+    for index, (letter, digits) in enumerate(zip(letters, numbers, strict=True)):
+        if letter not in axis_names:
+            hint = ""
+            if letter == "E" and index > 0:
+                hint = (f"; {letters[index - 1]}{numbers[index - 1]}{letter}{digits} is "
+                        "exponent notation, which G-code does not have: write the number out")
+            raise AxisValueError(text, f"no axis {letter} (axes: {' '.join(axis_names)}){hint}")
+        if letter in seen:
+            raise AxisValueError(text, f"axis {letter} given twice")
+        try:
+            value = float(digits.replace(" ", ""))
+        except ValueError:
+            raise AxisValueError(text, f"{letter}{digits} is not a number") from None
+        if not math.isfinite(value):
+            raise AxisValueError(text, f"{letter} is not finite")
+        seen.add(letter)
+        values[list(axis_names).index(letter)] = value
+    return values
+
+
+def program_to_si(values: np.ndarray, rotary: Sequence[bool]) -> np.ndarray:
+    """Axis values [mm, deg] → [m, rad]."""
+    return np.where(rotary, np.asarray(values) / DEG_PER_RAD, np.asarray(values) / MM_PER_M)
 
 
 def parse_axis_words(text: str, axis_names: Sequence[str], rotary: Sequence[bool]
                      ) -> np.ndarray:
-    """Axis values from G-code words, e.g. ``"X60 Y-15 Z20 B90 C0"``, read by the G-code lexer.
+    """Axis values from G-code words (:func:`read_axis_words`), in [m, rad].
 
     Args:
         text: Words in mm and degrees; omitted axes are 0.
@@ -89,28 +292,36 @@ def parse_axis_words(text: str, axis_names: Sequence[str], rotary: Sequence[bool
     Raises:
         AxisValueError: For text that is not axis words of this machine.
     """
-    try:
-        lexed = lex_line(text.strip())
-    except GcodeError as error:
-        raise AxisValueError(text, f"{error.reason}; expected words like 'X60 B90' for axes "
-                             f"{' '.join(axis_names)}") from error
-    values = np.zeros(len(axis_names))
-    seen: set[str] = set()
-    for letter, number in zip(lexed.letters, lexed.numbers, strict=True):
-        if letter not in axis_names:
-            raise AxisValueError(text, f"no axis {letter} (axes: {' '.join(axis_names)})")
-        if letter in seen:
-            raise AxisValueError(text, f"axis {letter} given twice")
-        try:
-            value = float(number.replace(" ", ""))
-        except ValueError:
-            raise AxisValueError(text, f"{letter}{number} is not a number") from None
-        if not math.isfinite(value):
-            raise AxisValueError(text, f"{letter} is not finite")
-        seen.add(letter)
-        k = list(axis_names).index(letter)
-        values[k] = value / (DEG_PER_RAD if rotary[k] else MM_PER_M)
-    return values
+    return program_to_si(read_axis_words(text, axis_names), rotary)
+
+
+def warn_outside_limits(description: MachineDescription, text: str, q: np.ndarray,
+                        option: str = "--at") -> list[str]:
+    """Warn (logging) about axis values beyond the machine's limits.
+
+    The model is still evaluated there (it is defined everywhere), but the machine cannot go
+    there, so the numbers describe no real pose.
+
+    Args:
+        description: The machine.
+        text: The axis words as given, for the message.
+        q: Their values [m, rad], in machine order.
+        option: The option that gave them.
+
+    Returns:
+        The warnings issued (one per axis outside its limits).
+    """
+    issued = []
+    for axis, value in zip(description.axes, q, strict=True):
+        if axis.lower - 1e-12 <= value <= axis.upper + 1e-12:
+            continue
+        scale, unit = (DEG_PER_RAD, "deg") if axis.rotary else (MM_PER_M, "mm")
+        message = (f"{option} {text!r}: {axis.name} = {value * scale:g} {unit} is outside the "
+                   f"machine's limits [{axis.lower * scale:g}, {axis.upper * scale:g}] {unit} "
+                   f"({description.file}); the result is the model's, at no reachable pose")
+        logger.warning(message)
+        issued.append(message)
+    return issued
 
 
 def twist_dict(twist: np.ndarray) -> dict[str, float]:
@@ -123,3 +334,95 @@ def twist_dict(twist: np.ndarray) -> dict[str, float]:
 def axes_to_program_units(q: np.ndarray, rotary: Sequence[bool]) -> np.ndarray:
     """Axis values [m, rad] → [mm, deg]."""
     return np.where(rotary, np.asarray(q) * DEG_PER_RAD, np.asarray(q) * MM_PER_M)
+
+
+def check_finite(values: np.ndarray, what: str, where: str, errors: ErrorSet) -> None:
+    """Refuse non-finite results (errors so large that the kinematics overflow).
+
+    Args:
+        values: The results.
+        what: What they are, for the message.
+        where: Where they were computed (axis words, a program), for the message.
+        errors: The error set used (its file is named).
+
+    Raises:
+        InvalidErrorSetError: Naming the error file, what was computed and where.
+    """
+    if not np.all(np.isfinite(values)):
+        raise InvalidErrorSetError(
+            errors.source or "<errors>", f"the {what} at {where!r} is not finite: the errors "
+            "overflow the kinematics", valid="errors of micrometres and microradians (check "
+            "the values and the units of the error file)")
+
+
+# --------------------------------------------------------------------------------------------
+# JSON errors
+
+
+def _json_value(value: Any) -> Any:
+    if value is None or isinstance(value, (bool, int, str)):
+        return value
+    if isinstance(value, float):
+        return value if math.isfinite(value) else repr(value)
+    if isinstance(value, (list, tuple)):
+        return [_json_value(v) for v in value]
+    return str(value)
+
+
+def error_document(error: BaseException) -> dict[str, Any]:
+    """The JSON object of an error: ``{"error": message, "type": class name, ...}`` and the
+    data the error carries (file, line, entry, ...)."""
+    document: dict[str, Any] = {"error": str(error), "type": type(error).__name__}
+    for key, value in vars(error).items():
+        if not key.startswith("_") and key not in document:
+            document[key] = _json_value(value)
+    return document
+
+
+def json_errors(run: Callable[[argparse.Namespace], int]) -> Callable[[argparse.Namespace], int]:
+    """Decorate a command that has ``--json``: a :class:`MachtoolError` is also printed as a JSON
+    object on stdout (:func:`error_document`) before it propagates (the text on stderr and the
+    exit status stay)."""
+
+    @functools.wraps(run)
+    def wrapper(args: argparse.Namespace) -> int:
+        try:
+            return run(args)
+        except MachtoolError as error:
+            if getattr(args, "json", False):
+                print(json.dumps(error_document(error), allow_nan=False), flush=True)
+            raise
+
+    return wrapper
+
+
+class JsonUsageParser(argparse.ArgumentParser):
+    """A subcommand parser whose usage errors (a bad option value) are also printed as a JSON
+    object on stdout when ``--json`` is among its arguments.
+
+    argparse builds subcommand parsers with the class of the main parser; :func:`json_usage`
+    turns one into this class.
+    """
+
+    _json_wanted = False
+
+    def parse_known_args(self, args: Sequence[str] | None = None,
+                         namespace: argparse.Namespace | None = None
+                         ) -> tuple[argparse.Namespace, list[str]]:
+        """Remember whether ``--json`` (or an abbreviation of it) was given, then parse."""
+        self._json_wanted = any(a == "--json" or (len(a) > 3 and "--json".startswith(a))
+                                for a in (args or ()))
+        return super().parse_known_args(args, namespace)
+
+    def error(self, message: str) -> NoReturn:
+        """Print the JSON object (when asked for), then argparse's usage and message; exit 2."""
+        if self._json_wanted:
+            print(json.dumps({"error": f"argument error: {message}", "type": "usage",
+                              "usage": self.format_usage().strip()}), flush=True)
+        super().error(message)
+
+
+def json_usage(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
+    """Make a subcommand parser a :class:`JsonUsageParser` (see there); returns it."""
+    parser.__class__ = JsonUsageParser
+    return parser

@@ -10,10 +10,14 @@ import numpy as np
 
 from machtool.cli.common import (
     add_machine_arguments,
-    axes_to_program_units,
+    check_finite,
+    json_errors,
+    json_usage,
     load_machine,
-    parse_axis_words,
+    program_to_si,
+    read_axis_words,
     twist_dict,
+    warn_outside_limits,
 )
 from machtool.errors.catalogue import parse_error_name
 from machtool.machine import Machine
@@ -31,12 +35,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         ("jacobian", "axis Jacobian and error sensitivity at axis positions (mm, rad)",
          run_jacobian),
     ):
-        parser = subparsers.add_parser(name, help=helper, description=helper)
+        parser = json_usage(subparsers.add_parser(name, help=helper, description=helper))
         add_machine_arguments(parser)
         parser.add_argument("--at", action="append", required=True, metavar="WORDS",
                             help='axis words in mm and degrees, e.g. "X60 Y-15 Z20 B90 C0" '
                                  "(repeatable; omitted axes are 0)")
-        parser.add_argument("--json", action="store_true", help="print JSON")
+        parser.add_argument("--json", action="store_true",
+                            help="print JSON (errors too, as {\"error\": ...})")
         parser.set_defaults(run=function)
     parser = subparsers.add_parser("urdf", help="print the URDF with the errors injected",
                                    description="Print the actual machine's URDF: link errors "
@@ -47,31 +52,39 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.set_defaults(run=run_urdf)
 
 
-def _points(machine: Machine, words: Sequence[str]) -> list[np.ndarray]:
-    rotary = list(machine.rotary)
-    return [parse_axis_words(w, machine.axis_names, rotary) for w in words]
+def _points(machine: Machine, words: Sequence[str], option: str = "--at"
+            ) -> tuple[np.ndarray, np.ndarray]:
+    """The axis values of ``--at`` options as given [mm, deg] and in [m, rad], (P, n) each;
+    values beyond the machine's limits are warned about."""
+    given = np.array([read_axis_words(w, machine.axis_names) for w in words])
+    Q = program_to_si(given, machine.rotary)
+    for text, q in zip(words, Q, strict=True):
+        warn_outside_limits(machine.description, text, q, option)
+    return given, Q
 
 
-def _axes_dict(machine: Machine, q: np.ndarray) -> dict[str, float]:
-    values = axes_to_program_units(q, machine.rotary)
-    return {name: float(v) for name, v in zip(machine.axis_names, values, strict=True)}
+def _axes_dict(machine: Machine, given: np.ndarray) -> dict[str, float]:
+    """Axis values as given [mm, deg] (``C30`` is 30.0, not the round trip through radians)."""
+    return {name: float(v) for name, v in zip(machine.axis_names, given, strict=True)}
 
 
+@json_errors
 def run_error(args: argparse.Namespace) -> int:
     """Volumetric error twist (SPEC §4) at each ``--at``."""
     machine = load_machine(args)
-    points = _points(machine, args.at)
-    Q = np.array(points)
+    given, Q = _points(machine, args.at)
     exact = machine.twists(Q)
     small = machine.twists(Q, small_angle=True)
+    for text, t, s in zip(args.at, exact, small, strict=True):
+        check_finite(np.concatenate((t, s)), "volumetric error twist", text, machine.errors)
     report = {
         "units": {"length": "um", "angle": "urad"},
-        "points": [{"axes": _axes_dict(machine, q), "twist": twist_dict(t),
+        "points": [{"axes": _axes_dict(machine, g), "twist": twist_dict(t),
                     "twist_small_angle": twist_dict(s)}
-                   for q, t, s in zip(Q, exact, small, strict=True)],
+                   for g, t, s in zip(given, exact, small, strict=True)],
     }
     if args.json:
-        print(json.dumps(report, indent=2))
+        print(json.dumps(report, indent=2, allow_nan=False))
         return 0
     header = "  ".join(f"{n:>10}" for n in TWIST_NAMES)
     print(f"volumetric error twist of {machine.description.file} (µm, µrad), exact Eq. 3-11")
@@ -98,19 +111,21 @@ def jacobian_to_mm(J: np.ndarray, column_is_length: np.ndarray) -> np.ndarray:
     return J * row / column
 
 
+@json_errors
 def run_jacobian(args: argparse.Namespace) -> int:
     """Axis Jacobian (SPEC §5) and sensitivity (Eq. 4-2) at each ``--at``."""
     machine = load_machine(args)
-    points = _points(machine, args.at)
-    Q = np.array(points)
+    given, Q = _points(machine, args.at)
     _, jacobians = machine.twists_and_jacobians(Q)
     names = machine.link_error_names
     sensitivities = machine.sensitivities(Q, names)
     name_is_length = np.array([parse_error_name(n).quantity == "length" for n in names])
     results = []
-    for q, J, S in zip(Q, jacobians, sensitivities, strict=True):
+    for text, g, J, S in zip(args.at, given, jacobians, sensitivities, strict=True):
+        check_finite(np.concatenate((J.ravel(), S.ravel())), "Jacobian", text,
+                     machine.errors)
         results.append({
-            "at": _axes_dict(machine, q),
+            "at": _axes_dict(machine, g),
             "units": {"length": "mm", "angle": "rad"},
             "axes": list(machine.axis_names),
             "axis_jacobian": jacobian_to_mm(J, ~machine.rotary).tolist(),
@@ -119,7 +134,8 @@ def run_jacobian(args: argparse.Namespace) -> int:
                             "rows": jacobian_to_mm(S, name_is_length).tolist()},
         })
     if args.json:
-        print(json.dumps(results[0] if len(results) == 1 else {"points": results}, indent=2))
+        print(json.dumps(results[0] if len(results) == 1 else {"points": results}, indent=2,
+                         allow_nan=False))
         return 0
     for result in results:
         axes = " ".join(f"{k}{v:g}" for k, v in result["at"].items())
@@ -142,7 +158,7 @@ def run_urdf(args: argparse.Namespace) -> int:
     machine = load_machine(args)
     motion_at = None
     if args.motion_at:
-        q = parse_axis_words(args.motion_at, machine.axis_names, list(machine.rotary))
+        _, (q,) = _points(machine, [args.motion_at], "--motion-at")
         motion_at = dict(zip(machine.axis_names, q, strict=True))
     print(machine.injected_urdf(motion_at))
     return 0

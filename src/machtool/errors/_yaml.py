@@ -27,6 +27,8 @@ from typing import Any
 
 import yaml
 
+from machtool.errors._rows import TAG_PREFIX, Extracted
+
 # YAML 1.2 floats in exponent notation that YAML 1.1 (PyYAML) reads as strings: 1e-5, 2.5e3.
 _FLOAT_12 = r"^[-+]?(?:[0-9][0-9_]*(?:\.[0-9_]*)?|\.[0-9_]+)[eE][-+]?[0-9]+$"
 _MERGE_TAG = "tag:yaml.org,2002:merge"
@@ -83,7 +85,7 @@ def _construct_float(loader: yaml.SafeLoader, node: yaml.Node) -> float:
 
 def _construct_map(loader: yaml.SafeLoader, node: yaml.Node) -> Iterator[LinedDict]:
     data = LinedDict()
-    data.line = node.start_mark.line + 1
+    data.line = loader.source_line(node.start_mark.line)
     data.lines = {}
     yield data
     if not isinstance(node, yaml.MappingNode):
@@ -111,12 +113,12 @@ def _construct_map(loader: yaml.SafeLoader, node: yaml.Node) -> Iterator[LinedDi
                 )
             seen.add(key)
         data[key] = loader.construct_object(value_node, deep=False)
-        data.lines[key] = key_node.start_mark.line + 1
+        data.lines[key] = loader.source_line(key_node.start_mark.line)
 
 
 def _construct_seq(loader: yaml.SafeLoader, node: yaml.Node) -> Iterator[LinedList]:
     data = LinedList()
-    data.line = node.start_mark.line + 1
+    data.line = loader.source_line(node.start_mark.line)
     yield data
     data.extend(loader.construct_sequence(node))
 
@@ -129,6 +131,13 @@ def loader_class() -> type[yaml.SafeLoader]:
     # interpreter on deeply nested input, where the Python one raises RecursionError.
     class ErrorFileLoader(yaml.SafeLoader):
         """Safe loader for error files."""
+
+        #: The long table runs taken out of the text (placeholders), or None.
+        rows: Extracted | None = None
+
+        def source_line(self, line: int) -> int:
+            """1-based source line of a 0-based line of the parsed text."""
+            return line + 1 if self.rows is None else self.rows.source_line(line)
 
         def construct_object(self, node: yaml.Node, deep: bool = False) -> Any:
             try:
@@ -151,7 +160,20 @@ def loader_class() -> type[yaml.SafeLoader]:
     ErrorFileLoader.add_constructor("tag:yaml.org,2002:float", _construct_float)
     ErrorFileLoader.add_constructor("tag:yaml.org,2002:map", _construct_map)
     ErrorFileLoader.add_constructor("tag:yaml.org,2002:seq", _construct_seq)
+    ErrorFileLoader.add_multi_constructor(TAG_PREFIX, _construct_rows)
     return ErrorFileLoader
+
+
+def _construct_rows(loader: Any, suffix: str, node: yaml.Node) -> Any:
+    """A placeholder of :mod:`machtool.errors._rows`: its RowBlock, if the nonce is this
+    load's (any other such tag is refused like every unknown tag)."""
+    rows = loader.rows
+    if (rows is None or suffix != rows.nonce or not isinstance(node, yaml.ScalarNode)
+            or not node.value.isdigit() or int(node.value) >= len(rows.blocks)):
+        raise yaml.constructor.ConstructorError(
+            None, None, f"could not determine a constructor for the tag {node.tag!r}",
+            node.start_mark)
+    return rows.blocks[int(node.value)]
 
 
 class FlowList(list):
@@ -191,11 +213,14 @@ def _dumper_class() -> type[yaml.SafeDumper]:
     return ErrorFileDumper
 
 
-def load(text: str) -> Any:
+def load(text: str, rows: Extracted | None = None) -> Any:
     """Parse one YAML document with the error-file loader.
 
     Args:
         text: The YAML text.
+        rows: What :func:`machtool.errors._rows.extract` took out of the text, when ``text``
+            is its :attr:`~machtool.errors._rows.Extracted.text`: placeholders become
+            RowBlocks and lines are those of the original text.
 
     Returns:
         The document (``None`` if empty).
@@ -206,6 +231,7 @@ def load(text: str) -> Any:
     """
     # loader_class() derives from yaml.SafeLoader: no arbitrary object construction.
     loader = loader_class()(text)
+    loader.rows = rows
     try:
         return loader.get_single_data()
     except _CONSTRUCTOR_FAILURES as exc:

@@ -8,6 +8,7 @@ import os
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from types import MappingProxyType
+from typing import NoReturn
 
 import numpy as np
 
@@ -19,8 +20,20 @@ from machtool.errors.catalogue import (
     name_forms,
     parse_error_name,
 )
-from machtool.errors.motions import ErrorMotion
-from machtool.exceptions import MachtoolError, UnknownErrorNameError, explained
+from machtool.errors.motions import ErrorMotion, TableMotion
+from machtool.exceptions import (
+    MachineMismatchError,
+    MachtoolError,
+    UnknownErrorNameError,
+    explained,
+)
+from machtool.units import DEG_PER_RAD, MM_PER_M, UM_PER_M, URAD_PER_RAD
+
+#: Largest plausible translation of a link error or an error motion [m]: 1 mm. The geometric
+#: errors of a machine tool are micrometres; a millimetre is a wrong unit or a typing error.
+PLAUSIBLE_LENGTH = 1e-3
+#: Largest plausible rotation [rad]: 10 mrad (0.57°).
+PLAUSIBLE_ANGLE = 1e-2
 
 
 class InvalidErrorSetError(MachtoolError):
@@ -56,6 +69,8 @@ class ErrorSet:
         error_motions: Axis letter → error motion of that axis (SI, see
             :mod:`machtool.errors.motions`).
         source: Where the set comes from (file path), for messages; not part of equality.
+        machine: The machine the errors were measured on (an error file's ``machine:``), or
+            ``None``; not part of equality. See :meth:`check_machine`.
 
     Raises:
         UnknownErrorNameError: If a name is not in the catalogue.
@@ -66,6 +81,7 @@ class ErrorSet:
     link_errors: Mapping[str, float] = field(default_factory=_empty)
     error_motions: Mapping[str, ErrorMotion] = field(default_factory=_empty)
     source: str | None = field(default=None, compare=False)
+    machine: str | None = field(default=None, compare=False)
 
     def __post_init__(self) -> None:
         links = _canonical_links(self.link_errors)
@@ -75,6 +91,9 @@ class ErrorSet:
         )
         if self.source is not None:
             object.__setattr__(self, "source", os.fspath(self.source))
+        if self.machine is not None and not isinstance(self.machine, str):
+            raise InvalidErrorSetError("machine", f"{self.machine!r} is not text",
+                                       valid="a machine name, or None")
 
     def __hash__(self) -> int:
         return hash((frozenset(self.link_errors.items()), frozenset(self.error_motions.items())))
@@ -82,7 +101,8 @@ class ErrorSet:
     def __reduce__(self) -> tuple:
         # mappingproxy does not pickle; rebuild from plain dicts (sets cross process boundaries).
         return (
-            ErrorSet, (dict(self.link_errors), dict(self.error_motions), self.source)
+            ErrorSet,
+            (dict(self.link_errors), dict(self.error_motions), self.source, self.machine),
         )
 
     @classmethod
@@ -165,7 +185,8 @@ class ErrorSet:
         """
         merged = dict(self.link_errors)
         merged.update(_canonical_links(values))
-        return ErrorSet(link_errors=merged, error_motions=self.error_motions, source=self.source)
+        return ErrorSet(link_errors=merged, error_motions=self.error_motions, source=self.source,
+                        machine=self.machine)
 
     def scaled(self, factor: float) -> ErrorSet:
         """Every error (link errors and error motions) multiplied by ``factor``.
@@ -181,6 +202,7 @@ class ErrorSet:
             link_errors={name: v * value for name, v in self.link_errors.items()},
             error_motions={axis: m.scaled(value) for axis, m in self.error_motions.items()},
             source=self.source,
+            machine=self.machine,
         )
 
     def axes(self) -> frozenset[str]:
@@ -194,6 +216,67 @@ class ErrorSet:
         return all(v == 0.0 for v in self.link_errors.values()) and all(
             m.is_zero for m in self.error_motions.values()
         )
+
+    def check_machine(self, names: Sequence[str], machine_file: str, *,
+                      allow_mismatch: bool = False) -> None:
+        """Check that the errors were measured on this machine.
+
+        Args:
+            names: The names the machine answers to (its robot name, its file stem); compared
+                case-insensitively with :attr:`machine`.
+            machine_file: The machine file, for the message.
+            allow_mismatch: Accept a set that names another machine (the user's consent).
+
+        Raises:
+            MachineMismatchError: If :attr:`machine` is set and is none of ``names`` (a set
+                without a machine name fits any machine).
+        """
+        if self.machine is None or allow_mismatch:
+            return
+        if self.machine.strip().lower() not in {n.lower() for n in names}:
+            raise MachineMismatchError(self.source or "<errors>", self.machine, machine_file,
+                                       names)
+
+    def check_magnitudes(
+        self,
+        ranges: Mapping[str, tuple[float, float]] | None = None,
+        *,
+        max_length: float = PLAUSIBLE_LENGTH,
+        max_angle: float = PLAUSIBLE_ANGLE,
+    ) -> None:
+        """Refuse implausibly large errors (a wrong unit, an overflowing value).
+
+        Link errors are compared directly; table motions at their rows (a linear interpolation
+        is largest at a row); polynomial motions over one turn for a rotary axis, over
+        ``ranges[axis]`` for a linear one when it is given and finite, else at position 0.
+
+        Args:
+            ranges: Axis letter → (lower, upper) travel [m] or [rad], e.g. the machine's limits.
+            max_length: Largest plausible translation [m] (default 1 mm).
+            max_angle: Largest plausible rotation [rad] (default 10 mrad).
+
+        Raises:
+            InvalidErrorSetError: For the first error above its limit, naming the entry, its
+                value in µm or µrad and the limit.
+        """
+        limits = (max_length, max_angle)
+        for name, value in self.link_errors.items():
+            angular = parse_error_name(name).component >= 3
+            if abs(value) > limits[angular]:
+                _implausible(f"link_errors.{name}", value, angular, limits)
+        for axis, motion in self.error_motions.items():
+            positions = _motion_positions(motion, (ranges or {}).get(axis))
+            values, _ = motion.evaluate(positions)
+            for component in range(6):
+                column = np.abs(values[:, component])
+                k = int(np.argmax(column))
+                if not column[k] <= limits[component >= 3]:  # NaN too
+                    unit = "deg" if motion.periodic else "mm"
+                    scale = DEG_PER_RAD if motion.periodic else MM_PER_M
+                    _implausible(
+                        f"error_motions.{axis}.E{'XYZABC'[component]}{axis}",
+                        float(values[k, component]), component >= 3, limits,
+                        f" at {axis} = {positions[k] * scale:.6g} {unit}")
 
     def check_axes(self, axes: Sequence[str], rotary: Mapping[str, bool]) -> None:
         """Check that the set fits a machine.
@@ -231,6 +314,40 @@ class ErrorSet:
                     f"the motion is {have} but axis {axis} of the machine is {want}",
                     valid="periodic motions on rotary axes, non-periodic on linear axes",
                 )
+
+
+def _motion_positions(motion: ErrorMotion, travel: tuple[float, float] | None) -> np.ndarray:
+    """Where :meth:`ErrorSet.check_magnitudes` evaluates a motion [m] or [rad]."""
+    if isinstance(motion, TableMotion):
+        return np.asarray(motion.positions, dtype=float)
+    if motion.periodic:
+        return np.linspace(-math.pi, math.pi, 4097)[:-1]
+    if travel is not None and all(math.isfinite(t) for t in travel) and travel[0] <= travel[1]:
+        return np.linspace(travel[0], travel[1], 4097)
+    return np.zeros(1)
+
+
+def _implausible(entry: str, value: float, angular: bool, limits: tuple[float, float],
+                 where: str = "") -> NoReturn:
+    raise InvalidErrorSetError(
+        entry, f"{shown_si(value, angular)}{where} is implausibly large for a geometric error",
+        valid=plausible_valid(*limits))
+
+
+def shown_si(value: float, angular: bool) -> str:
+    """An SI length or angle as shown in messages: µm / µrad (m / rad if that overflows)."""
+    unit, scale = ("µrad", URAD_PER_RAD) if angular else ("µm", UM_PER_M)
+    if math.isfinite(value * scale):
+        return f"{value * scale:.6g} {unit}"
+    return f"{value:.6g} {'rad' if angular else 'm'}"
+
+
+def plausible_valid(max_length: float = PLAUSIBLE_LENGTH, max_angle: float = PLAUSIBLE_ANGLE
+                    ) -> str:
+    """What the plausibility checks accept, for messages."""
+    return (f"|value| <= {max_length * UM_PER_M:g} µm for translations and "
+            f"{max_angle * URAD_PER_RAD:g} µrad for rotations: check the units; if the "
+            "machine really has such errors, --allow-large-errors (allow_large=True)")
 
 
 def _finite(value: object, entry: str) -> float:

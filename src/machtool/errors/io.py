@@ -43,7 +43,7 @@ import numpy as np
 import yaml
 
 from machtool.atomic import atomic_text_file
-from machtool.errors import _yaml
+from machtool.errors import _rows, _yaml
 from machtool.errors.catalogue import (
     AXES,
     COMPONENTS,
@@ -53,7 +53,14 @@ from machtool.errors.catalogue import (
     motion_error_names,
     parse_error_name,
 )
-from machtool.errors.errorset import ErrorSet, InvalidErrorSetError
+from machtool.errors.errorset import (
+    PLAUSIBLE_ANGLE,
+    PLAUSIBLE_LENGTH,
+    ErrorSet,
+    InvalidErrorSetError,
+    plausible_valid,
+    shown_si,
+)
 from machtool.errors.motions import (
     TURN_RTOL,
     TWO_PI,
@@ -65,7 +72,12 @@ from machtool.errors.motions import (
     TableMotion,
 )
 from machtool.exceptions import ErrorFileError, UnknownErrorNameError
-from machtool.units import ANGLE_UNITS, LENGTH_UNITS, angle_factor, length_factor
+from machtool.units import (
+    ANGLE_UNITS,
+    LENGTH_UNITS,
+    angle_factor,
+    length_factor,
+)
 
 _TOP_KEYS = ("units", "description", "machine", "link_errors", "error_motions")
 _UNIT_KEYS = ("length", "angle")
@@ -73,18 +85,23 @@ _MOTION_KEYS = ("position_unit", "columns", "table", "polynomial")
 _UNITS_EXAMPLE = "units: {length: um, angle: urad}"
 
 
-def load_error_file(path: str | os.PathLike[str]) -> ErrorSet:
+def load_error_file(path: str | os.PathLike[str], *, allow_large: bool = False) -> ErrorSet:
     """Load an error-parameter file.
 
     Args:
         path: Path of the YAML file.
+        allow_large: Accept link errors and error-motion values above
+            :data:`~machtool.errors.errorset.PLAUSIBLE_LENGTH` (1 mm) or
+            :data:`~machtool.errors.errorset.PLAUSIBLE_ANGLE` (10 mrad), which are refused by
+            default as the likely sign of a wrong unit.
 
     Returns:
-        The errors in SI units ([m], [rad]); ``source`` is the path.
+        The errors in SI units ([m], [rad]); ``source`` is the path, ``machine`` the file's
+        ``machine:``.
 
     Raises:
         ErrorFileError: If the file cannot be read or is invalid in any way (including a file
-            that does not exist).
+            that does not exist, and implausibly large values without ``allow_large``).
     """
     file = os.fspath(path)
     try:
@@ -101,15 +118,17 @@ def load_error_file(path: str | os.PathLike[str]) -> ErrorSet:
         raise ErrorFileError(
             file, "<file>", f"is not UTF-8 text (byte {exc.start})", valid="a UTF-8 YAML file"
         ) from None
-    return loads_error_yaml(text, file=file)
+    return loads_error_yaml(text, file=file, allow_large=allow_large)
 
 
-def loads_error_yaml(text: str, file: str = "<string>") -> ErrorSet:
+def loads_error_yaml(text: str, file: str = "<string>", *, allow_large: bool = False
+                     ) -> ErrorSet:
     """Load error parameters from YAML text.
 
     Args:
         text: The YAML document.
         file: Name used in messages and as ``source`` of the set.
+        allow_large: Accept implausibly large values (see :func:`load_error_file`).
 
     Returns:
         The errors in SI units ([m], [rad]).
@@ -117,7 +136,7 @@ def loads_error_yaml(text: str, file: str = "<string>") -> ErrorSet:
     Raises:
         ErrorFileError: If the document is invalid in any way.
     """
-    reader = _Reader(str(file))
+    reader = _Reader(str(file), allow_large=allow_large)
     if not isinstance(text, str):
         reader.fail("<document>", f"expected YAML text, got {type(text).__name__}")
     return reader.read(reader.parse(text))
@@ -230,6 +249,21 @@ def dump_error_file(
 # --------------------------------------------------------------------------------------------
 # Reading
 
+#: Most characters of YAML read by PyYAML's pure-Python parser (about 20 s), apart from the
+#: one-row-per-line tables, which are read as arrays (:mod:`machtool.errors._rows`).
+MAX_YAML_CHARS = 2_000_000
+
+
+def _placed(document: Any) -> int:
+    """How many RowBlocks are rows of an ``error_motions.<axis>.table`` of the document."""
+    motions = document.get("error_motions") if isinstance(document, dict) else None
+    if not isinstance(motions, dict):
+        return 0
+    return sum(isinstance(row, _rows.RowBlock)
+               for spec in motions.values() if isinstance(spec, dict)
+               and isinstance(spec.get("table"), list) for row in spec["table"])
+
+
 
 def _kind(value: object) -> str:
     """A human description of a YAML value's type."""
@@ -242,9 +276,9 @@ def _kind(value: object) -> str:
     if isinstance(value, (int, float)):
         return f"the number {value!r}"
     if isinstance(value, list):
-        return "a list"
+        return "a list" if value else "an empty list"
     if isinstance(value, dict):
-        return "a mapping"
+        return "a mapping" if value else "an empty mapping"
     return f"a {type(value).__name__}"
 
 
@@ -268,11 +302,38 @@ class _Units:
         return self.angle, self.angle_factor
 
 
+class _TableRows:
+    """The rows of a table by index: YAML lists (one row each) and RowBlocks (many)."""
+
+    def __init__(self, items: list[Any]) -> None:
+        self.items = items
+        sizes = [len(i) if isinstance(i, _rows.RowBlock) else 1 for i in items]
+        self.starts = np.cumsum([0, *sizes])
+        self.count = int(self.starts[-1])
+
+    def _locate(self, index: int) -> tuple[Any, int]:
+        k = int(np.searchsorted(self.starts, index, side="right")) - 1
+        return self.items[k], index - int(self.starts[k])
+
+    def row(self, index: int) -> Any:
+        """The row as YAML read it (a list of numbers, or whatever the file has there)."""
+        item, offset = self._locate(index)
+        return item.row(offset) if isinstance(item, _rows.RowBlock) else item
+
+    def line(self, index: int, default: int | None) -> int | None:
+        """1-based source line of a row (``default`` if unknown)."""
+        item, offset = self._locate(index)
+        if isinstance(item, _rows.RowBlock):
+            return item.line(offset)
+        return getattr(item, "line", default)
+
+
 class _Reader:
     """Validates a parsed document and builds the ErrorSet; every failure is ErrorFileError."""
 
-    def __init__(self, file: str) -> None:
+    def __init__(self, file: str, *, allow_large: bool = False) -> None:
         self.file = file
+        self.allow_large = allow_large
 
     def fail(
         self, entry: str, reason: str, valid: str | None = None, line: int | None = None
@@ -284,15 +345,44 @@ class _Reader:
     # -- YAML --------------------------------------------------------------------------------
 
     def parse(self, text: str) -> Any:
+        """The document, long one-row-per-line tables taken out first (:mod:`._rows`).
+
+        Whatever goes through PyYAML (the rest of the document) must be at most
+        :data:`MAX_YAML_CHARS`; if the taken-out rows turn out not to be table rows, or the
+        rest is not valid YAML, the whole text is read again the general way (its messages).
+        """
+        extracted = _rows.extract(text) if text.count("\n") >= _rows.MIN_RUN else None
+        if extracted is not None:
+            try:
+                document = self.parse_yaml(extracted.text, extracted)
+            except ErrorFileError:
+                if len(text) > MAX_YAML_CHARS:
+                    raise
+            else:
+                if _placed(document) == len(extracted.blocks):
+                    return document
+        return self.parse_yaml(text, None)
+
+    def parse_yaml(self, text: str, rows: _rows.Extracted | None) -> Any:
+        if len(text) > MAX_YAML_CHARS:
+            self.fail(
+                "<file>",
+                f"{len(text):,} characters of YAML other than one-row-per-line tables: more "
+                f"than the {MAX_YAML_CHARS:,} the YAML reader takes (it needs about 10 s per "
+                "million)",
+                valid="tables written one row per line, '- [position, v1, v2, ...]', as "
+                "dump_error_file writes them: those load at millions of rows a second",
+            )
         try:
-            return _yaml.load(text)
+            return _yaml.load(text, rows)
         except yaml.MarkedYAMLError as exc:
             mark = exc.problem_mark or exc.context_mark
             problem = "; ".join(str(p) for p in (exc.context, exc.problem) if p)
             if mark is None:
                 self.fail("<yaml>", f"not valid YAML: {problem or exc}")
+            line = mark.line + 1 if rows is None else rows.source_line(mark.line)
             self.fail(
-                f"line {mark.line + 1}",
+                f"line {line}",
                 f"not valid YAML (column {mark.column + 1}): {problem}",
                 valid="YAML text, one document",
             )
@@ -339,7 +429,8 @@ class _Reader:
             document.get("error_motions"), units, _line_of(document, "error_motions")
         )
         try:
-            return ErrorSet(link_errors=link_errors, error_motions=error_motions, source=self.file)
+            return ErrorSet(link_errors=link_errors, error_motions=error_motions, source=self.file,
+                            machine=document.get("machine"))
         except (InvalidErrorSetError, InvalidErrorMotionError, UnknownErrorNameError) as exc:
             self.fail("<document>", str(exc))
 
@@ -386,6 +477,20 @@ class _Reader:
             self.fail(entry, f"{what} {value!r} is too large once converted to SI units",
                       valid=valid, line=line)
 
+    def plausible(self, si: float, angular: bool, entry: str, what: str, unit: str,
+                  line: int | None) -> None:
+        """Refuse an SI value above the plausible size of a geometric error (unless allowed).
+
+        ``what`` is the value as read (``"the value -103"``), ``unit`` the unit it was read in.
+        """
+        limit = PLAUSIBLE_ANGLE if angular else PLAUSIBLE_LENGTH
+        if self.allow_large or abs(si) <= limit:
+            return
+        shown = shown_si(si, angular)
+        also = "" if shown.endswith(f" {unit}") or unit in ("um", "urad") else f" ({shown})"
+        self.fail(entry, f"{what} {unit}{also} is implausibly large for a geometric error",
+                  valid=plausible_valid(), line=line)
+
     # -- link errors -------------------------------------------------------------------------
 
     def link_errors(self, section: Any, units: _Units, line: int | None) -> dict[str, float]:
@@ -422,6 +527,8 @@ class _Reader:
             result[parameter.name] = self.si(
                 value, _Scale.of(factor), entry, "the value", unit, key_line
             )
+            self.plausible(result[parameter.name], parameter.component >= 3, entry,
+                           f"the value {value!r}", unit, key_line)
             given[parameter.name] = key
         return result
 
@@ -569,54 +676,108 @@ class _Reader:
         if not isinstance(rows, list):
             self.fail(entry, f"expected a list of rows, got {_kind(rows)}",
                       valid=f"rows of {width} numbers: {', '.join(names)}", line=line)
-        if len(rows) < 2:
-            self.fail(entry, f"needs at least two rows, got {len(rows)}",
+        view = _TableRows(rows)
+        if view.count < 2:
+            self.fail(entry, f"needs at least two rows, got {view.count}",
                       valid=f"rows of {width} numbers: {', '.join(names)}", line=line)
         scales = [_Scale.of(position_factor)] + [
             _Scale.of(units.value_unit(c)[1]) for c in components
         ]
         cell_units = [position_unit] + [units.value_unit(c)[0] for c in components]
-        data = np.empty((len(rows), width))
-        for index, row in enumerate(rows):
-            row_entry = f"{entry}[{index}]"
-            row_line = getattr(row, "line", line)
-            if not isinstance(row, list):
-                self.fail(row_entry, f"expected a row of {width} numbers, got {_kind(row)}",
-                          valid=", ".join(names), line=row_line)
-            if len(row) != width:
-                self.fail(
-                    row_entry,
-                    f"the row has {len(row)} numbers but the columns header has {width}",
-                    valid=f"{width} numbers: {', '.join(names)}", line=row_line,
-                )
-            for column, cell in enumerate(row):
-                data[index, column] = self.si(
-                    cell, scales[column], row_entry, names[column], cell_units[column], row_line
-                )
-            if index and data[index, 0] <= data[index - 1, 0]:
-                self.fail(
-                    row_entry,
-                    f"position {row[0]!r} {position_unit} is not greater than the previous "
-                    f"row's {rows[index - 1][0]!r} {position_unit}",
-                    valid="rows sorted by strictly increasing position", line=row_line,
-                )
+        data = np.empty((view.count, width))
+        # Rows are checked in order; a row's error is reported unless an earlier row is out of
+        # order (the sorting check of rows before it, done below on the array, comes first).
+        failure: ErrorFileError | None = None
+        done = 0
+        for row in rows:
+            if isinstance(row, _rows.RowBlock):
+                if row.width != width:
+                    failure = self.failure(
+                        f"{entry}[{done}]",
+                        f"the row has {row.width} numbers but the columns header has {width}",
+                        f"{width} numbers: {', '.join(names)}", row.line(0))
+                    break
+                for column, scale in enumerate(scales):
+                    data[done:done + len(row), column] = row.to_si(
+                        column, scale.numerator, scale.denominator)
+                done += len(row)
+                continue
+            try:
+                data[done] = self.row(row, f"{entry}[{done}]", names, scales, cell_units, line)
+            except ErrorFileError as exc:
+                failure = exc
+                break
+            done += 1
+        unsorted = np.flatnonzero(np.diff(data[:done, 0]) <= 0.0)
+        if unsorted.size:
+            index = int(unsorted[0]) + 1
+            self.fail(
+                f"{entry}[{index}]",
+                f"position {view.row(index)[0]!r} {position_unit} is not greater than the "
+                f"previous row's {view.row(index - 1)[0]!r} {position_unit}",
+                valid="rows sorted by strictly increasing position", line=view.line(index, line),
+            )
+        if failure is not None:
+            raise failure
+        self.plausible_table(data, components, names, entry, view, cell_units, line)
         positions = data[:, 0]
-        values = np.zeros((len(rows), len(COMPONENTS)))
+        values = np.zeros((view.count, len(COMPONENTS)))
         for column, component in enumerate(components, start=1):
             values[:, component] = data[:, column]
         rotary = is_rotary_axis(axis)
         if rotary:
-            self.check_turn(rows, positions, values, entry, position_unit, line)
+            self.check_turn(view, positions, values, entry, position_unit, line)
         try:
             return TableMotion(axis, positions, values, periodic=rotary)
         except InvalidErrorMotionError as exc:
             row_entry = entry if exc.row is None else f"{entry}[{exc.row}]"
-            row_line = line if exc.row is None else getattr(rows[exc.row], "line", line)
+            row_line = line if exc.row is None else view.line(exc.row, line)
             self.fail(row_entry, exc.reason, valid=exc.valid, line=row_line)
+
+    def failure(self, entry: str, reason: str, valid: str | None, line: int | None
+                ) -> ErrorFileError:
+        """The error :meth:`fail` would raise, not raised."""
+        try:
+            self.fail(entry, reason, valid=valid, line=line)
+        except ErrorFileError as exc:
+            return exc
+
+    def row(self, row: Any, row_entry: str, names: list[str], scales: list[_Scale],
+            cell_units: list[str], line: int | None) -> list[float]:
+        """One table row from YAML, in SI units."""
+        width = len(names)
+        row_line = getattr(row, "line", line)
+        if not isinstance(row, list):
+            self.fail(row_entry, f"expected a row of {width} numbers, got {_kind(row)}",
+                      valid=", ".join(names), line=row_line)
+        if len(row) != width:
+            self.fail(
+                row_entry,
+                f"the row has {len(row)} numbers but the columns header has {width}",
+                valid=f"{width} numbers: {', '.join(names)}", line=row_line,
+            )
+        return [self.si(cell, scales[column], row_entry, names[column], cell_units[column],
+                        row_line) for column, cell in enumerate(row)]
+
+    def plausible_table(self, data: np.ndarray, components: Sequence[int], names: list[str],
+                        entry: str, view: _TableRows, cell_units: list[str], line: int | None
+                        ) -> None:
+        """Refuse table values above the plausible size of a geometric error."""
+        if self.allow_large or not components:
+            return
+        limits = np.array([PLAUSIBLE_ANGLE if c >= 3 else PLAUSIBLE_LENGTH for c in components])
+        over = np.abs(data[:, 1:]) > limits
+        if not np.any(over):
+            return
+        index, column = (int(v) for v in np.argwhere(over)[0])
+        self.plausible(
+            float(data[index, column + 1]), components[column] >= 3, f"{entry}[{index}]",
+            f"{names[column + 1]} value {view.row(index)[column + 1]!r}",
+            cell_units[column + 1], view.line(index, line))
 
     def check_turn(
         self,
-        rows: list[Any],
+        rows: _TableRows,
         positions: np.ndarray,
         values: np.ndarray,
         entry: str,
@@ -630,20 +791,20 @@ class _Reader:
             index = int(over[0])
             self.fail(
                 f"{entry}[{index}]",
-                f"position {rows[index][0]!r} {position_unit} is more than one turn ({turn}) "
-                f"after the first row's {rows[0][0]!r} {position_unit}",
+                f"position {rows.row(index)[0]!r} {position_unit} is more than one turn ({turn}) "
+                f"after the first row's {rows.row(0)[0]!r} {position_unit}",
                 valid="a periodic table covers at most one turn",
-                line=getattr(rows[index], "line", line),
+                line=rows.line(index, line),
             )
-        last = len(rows) - 1
+        last = rows.count - 1
         full = positions[last] - positions[0] >= TWO_PI * (1.0 - TURN_RTOL)
         if full and not np.allclose(values[last], values[0], rtol=WRAP_RTOL, atol=WRAP_ATOL):
             self.fail(
                 f"{entry}[{last}]",
                 f"the table covers a full turn ({turn}), so its last row must repeat the values "
-                f"of the first row: {list(rows[last][1:])} != {list(rows[0][1:])}",
+                f"of the first row: {list(rows.row(last)[1:])} != {list(rows.row(0)[1:])}",
                 valid="last row equal to the first, or a table covering less than one turn",
-                line=getattr(rows[last], "line", line),
+                line=rows.line(last, line),
             )
 
     def polynomial(
@@ -685,9 +846,19 @@ class _Reader:
         for component, converted in rows.items():
             matrix[component, : len(converted)] = converted
         try:
-            return PolynomialMotion(axis, matrix, periodic=is_rotary_axis(axis))
+            motion = PolynomialMotion(axis, matrix, periodic=is_rotary_axis(axis))
         except InvalidErrorMotionError as exc:
             self.fail(entry, exc.reason, valid=exc.valid, line=line)
+        if not self.allow_large:
+            # Over one turn for a rotary axis; at position 0 for a linear one (its travel is
+            # the machine's: ErrorSet.check_magnitudes checks it there).
+            try:
+                ErrorSet(error_motions={axis: motion}).check_magnitudes()
+            except InvalidErrorSetError as exc:
+                name = exc.entry.rsplit(".", 1)[-1]
+                self.fail(f"{entry}.{name}", f"the polynomial's value {exc.reason}",
+                          valid=exc.valid, line=_line_of(section, name) or line)
+        return motion
 
 
 # --------------------------------------------------------------------------------------------

@@ -70,8 +70,11 @@ class MachineDescription:
         tool_length: The tool length the file was processed with [m], or None if the file has no
             ``tool_length`` argument.
         default_errors: The error file the machine names as its default (``default_errors``
-            attribute, relative to the machine file's directory), or None.
-        default_program: An example program the machine names (``default_program``), or None.
+            attribute; a relative path is relative to the machine file's directory, and the
+            path kept here is absolute), or None. It is not checked to exist here: a machine
+            is usable with other errors (see :func:`machtool.cli.common.load_errors`).
+        default_program: An example program the machine names (``default_program``, resolved
+            the same way), or None.
     """
 
     file: str
@@ -91,6 +94,15 @@ class MachineDescription:
     def axis_names(self) -> tuple[str, ...]:
         """The axis letters in machine order."""
         return tuple(axis.name for axis in self.axes)
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        """The names the machine answers to: its ``<robot name>`` and its file stem (an error
+        file's ``machine:`` must be one of them, see :meth:`ErrorSet.check_machine`)."""
+        names = [self.robot.name] if self.robot.name else []
+        if not self.file.startswith("<"):
+            names.append(Path(self.file).stem)
+        return tuple(dict.fromkeys(names))
 
     def axis(self, name: str) -> Axis:
         """The axis called ``name``.
@@ -273,6 +285,12 @@ def parse_machine_urdf(text: str, *, file: str = "<string>") -> MachineDescripti
     if len(roots) != 1:
         raise MachineDescriptionError(file, f"expected one root link, found {roots}")
     parent_joint = {joint.child: joint for joint in robot.joints}
+    for joint in robot.joints:
+        if joint.origin is not None and not np.all(np.isfinite(np.asarray(joint.origin,
+                                                                          dtype=float))):
+            raise MachineDescriptionError(
+                file, f"joint {joint.name!r}: <origin> is not finite",
+                "finite xyz [m] and rpy [rad] (check the xacro arguments, e.g. z_offset=nan)")
 
     def branch_joints(link: str) -> list[yourdfpy.Joint]:
         chain = []
@@ -308,6 +326,12 @@ def parse_machine_urdf(text: str, *, file: str = "<string>") -> MachineDescripti
         limit = joint.limit
         lower = float(limit.lower) if limit is not None and limit.lower is not None else -np.inf
         upper = float(limit.upper) if limit is not None and limit.upper is not None else np.inf
+        if math.isnan(lower) or math.isnan(upper) or lower > upper:
+            scale, unit = (180.0 / math.pi, "deg") if joint.type == "revolute" else (1e3, "mm")
+            raise MachineDescriptionError(
+                file, f"axis {joint.name}: <limit lower={limit.lower!r} upper={limit.upper!r}> "
+                f"({lower * scale:g} .. {upper * scale:g} {unit}) holds no position",
+                "lower <= upper, both numbers (metres or radians, as URDF)")
         axes.append(Axis(joint.name, joint.type == "revolute", lower, upper,
                          "workpiece" if joint.name in workpiece_chain else "tool"))
     axes.sort(key=lambda a: AXIS_ORDER.index(a.name))
@@ -321,11 +345,31 @@ def parse_machine_urdf(text: str, *, file: str = "<string>") -> MachineDescripti
         file=file, urdf=urdf, robot=robot, axes=tuple(axes), workpiece_frame=workpiece_frame,
         tool_frame=tool_frame, root=roots[0], minimal_link_errors=minimal,
         topology=info.get("topology", ""), tool_length=tool_length,
-        default_errors=(Path(file).parent / info.get("default_errors")
-                        if info.get("default_errors") else None),
-        default_program=(Path(file).parent / info.get("default_program")
-                         if info.get("default_program") else None),
+        default_errors=_beside(file, info.get("default_errors")),
+        default_program=_beside(file, info.get("default_program")),
     )
+
+
+def _beside(file: str, name: str | None) -> Path | None:
+    """A file a machine file names (``default_errors``, ``default_program``).
+
+    A relative name is relative to the directory of the machine file (not to the working
+    directory), and the result is absolute, so that it stays right when the working directory
+    changes. For a machine file that is a symbolic link, the link's directory is tried first,
+    then that of the file it points to. Text that came from no file (``"<string>"``) keeps the
+    name as given.
+    """
+    if not name:
+        return None
+    path = Path(name)
+    if path.is_absolute() or file.startswith("<"):
+        return path
+    here = Path(os.path.abspath(file)).parent / path
+    if not here.exists():
+        there = Path(os.path.realpath(file)).parent / path
+        if there.exists():
+            return there
+    return here
 
 
 def _tool_length(robot: yourdfpy.Robot, tool_frame: str) -> float | None:
