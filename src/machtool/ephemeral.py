@@ -444,7 +444,7 @@ class _Report:
     iterations: list[np.ndarray] = field(default_factory=list)
 
 
-class _KnownAxes:
+class KnownAxes:
     """Which axes the program has commanded so far.
 
     Before every axis has been commanded once, the machine's pose is unknown (the reader starts
@@ -585,7 +585,7 @@ def _chunk_input(motion: Sequence[Block | LineRun], options: EphemeralOptions, n
     )
 
 
-def _tool_length(tool: int | None, options: EphemeralOptions, line: int) -> float:
+def tool_length_of(tool: int | None, options: EphemeralOptions, line: int) -> float:
     """Tool length of a block [mm]: ``--tool-length``, else the tool table's entry for the H
     number in effect, else NaN (the machine file's default: no H in effect, or no table).
 
@@ -605,7 +605,7 @@ def _tool_length(tool: int | None, options: EphemeralOptions, line: int) -> floa
 def _run_input(run: LineRun, options: EphemeralOptions) -> _ChunkInput:
     k = len(run)
     state = run.state
-    tool = _tool_length(state.tool, options, run.first_line)
+    tool = tool_length_of(state.tool, options, run.first_line)
     return _ChunkInput(
         lines=run.lines, rapid=run.motion == 0, feeds=run.feed,
         inverse_time=np.full(k, state.feed_mode is FeedMode.INVERSE_TIME),
@@ -1178,7 +1178,7 @@ def _compensate_program(machines: MachineSet, source: str | os.PathLike[str],
             assumed = ([a for a, r in zip(compensator.axis_names, compensator.rotary,
                                           strict=True) if r]
                        if options.rotary_start_known else [])
-            known = _KnownAxes(compensator.axis_names, assumed)
+            known = KnownAxes(compensator.axis_names, assumed)
             if jobs == 0:
                 for items in reader.batches(options.chunk_blocks):
                     chunk, motion, unknown = _split_known(items, known)
@@ -1202,7 +1202,7 @@ def _compensate_program(machines: MachineSet, source: str | os.PathLike[str],
     return summary
 
 
-def _split_known(chunk: list[Block | LineRun], known: _KnownAxes
+def _split_known(chunk: list[Block | LineRun], known: KnownAxes
                  ) -> tuple[list[Block | LineRun], list[Block | LineRun], frozenset[int]]:
     """(the chunk, its motion items to compensate, lines of motion blocks whose pose is not
     known yet). Runs met before every axis is known are taken apart into Blocks."""
@@ -1237,7 +1237,7 @@ def _split_known(chunk: list[Block | LineRun], known: _KnownAxes
     return items, motion, frozenset(unknown)
 
 
-def _pipelined(reader: ProgramReader, known: _KnownAxes, jobs: int, machines: MachineSet,
+def _pipelined(reader: ProgramReader, known: KnownAxes, jobs: int, machines: MachineSet,
                options: EphemeralOptions, compensator: PointCompensator, writer: ProgramWriter,
                summary: EphemeralSummary, report: _Report | None) -> None:
     """Scan and compensate chunks in worker processes while this process interprets and

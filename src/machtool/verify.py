@@ -35,10 +35,10 @@ from qpsolvers.warnings import SparseConversionWarning
 from machtool.compensation import split_residual
 from machtool.ephemeral import (
     EphemeralOptions,
+    KnownAxes,
     MachineSet,
     PointCompensator,
-    _KnownAxes,
-    _tool_length,
+    tool_length_of,
 )
 from machtool.exceptions import ProgramMismatchError
 from machtool.gcode import BlockKind, FeedMode, ProgramReader
@@ -192,11 +192,11 @@ class _Program:
 def _read_program(path: Path, options: EphemeralOptions, axes: tuple[str, ...],
                   rotary: np.ndarray) -> _Program:
     """Read a program for verification (the compensation's reader, options and rule for a
-    stated pose: :class:`machtool.ephemeral._KnownAxes`)."""
+    stated pose: :class:`machtool.ephemeral.KnownAxes`)."""
     reader_options = options.reader_options
     assumed = [a for a, r in zip(axes, rotary, strict=True) if r] \
         if options.rotary_start_known else []
-    pose = _KnownAxes(axes, assumed)
+    pose = KnownAxes(axes, assumed)
     points: list[tuple[float, ...]] = []
     lines: list[int] = []
     texts: list[str] = []
@@ -215,7 +215,7 @@ def _read_program(path: Path, options: EphemeralOptions, axes: tuple[str, ...],
                 continue
             was_unknown = bool(pose.missing)
             stated = pose.known(block) and not (was_unknown and len(block.points) > 1)
-            length = _tool_length(block.tool, options, block.line)  # the compensator's rule
+            length = tool_length_of(block.tool, options, block.line)  # the compensator's rule
             tool = None if math.isnan(length) else length
             feed = math.nan if block.feed is None else float(block.feed)
             for point in block.points:
