@@ -458,6 +458,14 @@ class KnownAxes:
         self.assumed = frozenset(assumed)
         self.missing = set(axes) - self.assumed
 
+    @classmethod
+    def at_start(cls, axes: Sequence[str], rotary: Sequence[bool],
+                 options: EphemeralOptions) -> KnownAxes:
+        """The axes known when a program starts: the rotary ones (at 0) if
+        ``options.rotary_start_known``, else none."""
+        rotary_axes = [a for a, r in zip(axes, rotary, strict=True) if r]
+        return cls(axes, rotary_axes if options.rotary_start_known else [])
+
     def forget(self, block: Block) -> None:
         """Update with a block that is not a MOTION block: the axes in its ``unknown_axes``
         (a G28/G30 sends them to a reference position the program does not state) are unknown
@@ -474,6 +482,13 @@ class KnownAxes:
         if self.missing and not block.incremental:
             self.missing.difference_update(block.letters)
         return not self.missing
+
+    def stated(self, block: Block) -> bool:
+        """Update with a MOTION block; True if the program states its points: the pose is known
+        after it, and it is not an arc drawn from a start the program never stated. (The block
+        that makes the pose known has an unknown start: only its end point is stated.)"""
+        start_unknown = bool(self.missing)
+        return self.known(block) and not (start_unknown and len(block.points) > 1)
 
 
 @dataclass
@@ -643,11 +658,9 @@ def _blocks_input(motion_blocks: Sequence[Block], options: EphemeralOptions, n_a
     inverse_time = [state.feed_mode is inverse for state in states]
     if fixed_tool is not None:
         tools = [fixed_tool] * len(states)
-    elif table:
-        tools = [nan if st.tool is None else table.get(st.tool) for st in states]
-        if None in tools:  # an H number the table lacks
-            i = tools.index(None)
-            raise ToolLengthError(lines[i], states[i].tool, table)
+    elif table:  # the rule of tool_length_of, per block
+        tools = [tool_length_of(st.tool, options, line) for st, line in zip(states, lines,
+                                                                             strict=True)]
     else:  # no tool table: the machine file's default length
         tools = [nan] * len(states)
     return _ChunkInput(
@@ -1150,9 +1163,6 @@ def _compensate_program(machines: MachineSet, source: str | os.PathLike[str],
     source, output = Path(source), Path(output)
     if not source.is_file():
         raise GcodeError(str(source), 0, "", "no such program file")
-    if output.exists() and output.resolve() == source.resolve():
-        raise GcodeError(str(source), 0, "", "the output would overwrite the input; "
-                         "give another -o")
     check_outputs({"source": source}, {"output": output, "report": report})
     started = time.perf_counter()
     compensator = PointCompensator(machines, options)
@@ -1175,10 +1185,7 @@ def _compensate_program(machines: MachineSet, source: str | os.PathLike[str],
                                    options=options.writer, dialect=reader_options.dialect)
             n_axes = len(compensator.axis_names)
             jobs = _jobs(options, source)
-            assumed = ([a for a, r in zip(compensator.axis_names, compensator.rotary,
-                                          strict=True) if r]
-                       if options.rotary_start_known else [])
-            known = KnownAxes(compensator.axis_names, assumed)
+            known = KnownAxes.at_start(compensator.axis_names, compensator.rotary, options)
             if jobs == 0:
                 for items in reader.batches(options.chunk_blocks):
                     chunk, motion, unknown = _split_known(items, known)
@@ -1227,13 +1234,16 @@ def _split_known(chunk: list[Block | LineRun], known: KnownAxes
             if block.kind is not kind:
                 known.forget(block)
                 continue
-            if not known.known(block) or len(block.points) > 1:
+            start_unknown = bool(known.missing)
+            if not known.stated(block):
                 # Pose still unknown, or an arc from a start the program never stated.
                 unknown.append(block.line)
-            else:
+            elif start_unknown:
                 # The block that makes the pose known starts from an unknown pose: only its
                 # end point is compensated, never points interpolated from the reader's zeros.
                 motion.append(replace(block, start=block.points[-1]))
+            else:  # later blocks of a run taken apart: their start is known
+                motion.append(block)
     return items, motion, frozenset(unknown)
 
 

@@ -194,9 +194,7 @@ def _read_program(path: Path, options: EphemeralOptions, axes: tuple[str, ...],
     """Read a program for verification (the compensation's reader, options and rule for a
     stated pose: :class:`machtool.ephemeral.KnownAxes`)."""
     reader_options = options.reader_options
-    assumed = [a for a, r in zip(axes, rotary, strict=True) if r] \
-        if options.rotary_start_known else []
-    pose = KnownAxes(axes, assumed)
+    pose = KnownAxes.at_start(axes, rotary, options)
     points: list[tuple[float, ...]] = []
     lines: list[int] = []
     texts: list[str] = []
@@ -213,8 +211,7 @@ def _read_program(path: Path, options: EphemeralOptions, axes: tuple[str, ...],
                 pose.forget(block)
                 others.append((block.line, block.text))
                 continue
-            was_unknown = bool(pose.missing)
-            stated = pose.known(block) and not (was_unknown and len(block.points) > 1)
+            stated = pose.stated(block)
             length = tool_length_of(block.tool, options, block.line)  # the compensator's rule
             tool = None if math.isnan(length) else length
             feed = math.nan if block.feed is None else float(block.feed)

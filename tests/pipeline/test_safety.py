@@ -11,7 +11,7 @@ import pytest
 
 from machtool.cli.main import main
 from machtool.ephemeral import EphemeralOptions, MachineSet, compensate_program
-from machtool.exceptions import CompensationError, GcodeError, MachtoolError
+from machtool.exceptions import CompensationError, GcodeError, MachtoolError, OutputFileError
 
 from ._helpers import SLOT, text_lines
 
@@ -40,7 +40,7 @@ def test_input_never_overwritten(alias: str, slot: Path, hu40t_set: MachineSet) 
     else:
         output = slot.parent / "link.nc"
         output.symlink_to(slot)
-    with pytest.raises(GcodeError, match="overwrite the input"):
+    with pytest.raises(OutputFileError, match="never overwrites an input"):
         compensate_program(hu40t_set, slot, output, progress=False)
     assert slot.read_bytes() == original
     assert sorted(p.name for p in slot.parent.iterdir()) == sorted(

@@ -125,3 +125,22 @@ def test_the_move_that_makes_the_pose_known_is_not_split(hu40t_set: MachineSet,
     summary = compensate_program(hu40t_set, arc, tmp_path / "arc.comp.nc", progress=False)
     assert [line for line, _ in summary.passthrough] == [2]
     assert text_lines(tmp_path / "arc.comp.nc")[1] == "G2 X10 Y0 Z5 I5 J0 F100\n"
+
+
+def test_moves_after_the_pose_is_known_in_the_same_run_are_split(hu40t_set: MachineSet,
+                                                                 tmp_path: Path) -> None:
+    """A run of simple lines (taken as arrays by the reader) during which the pose becomes
+    known (Z first commanded on line 6): lines 1-5 are written unchanged, line 6 is compensated
+    at its end alone, and every later long move of the same run is split as usual."""
+    lines = [f"G1 X{k} Y0 F500" for k in range(5)] + ["G1 X0 Y0 Z50"]
+    lines += [f"G1 X{20 * (k % 2)} Y0 Z50" for k in range(1, 40)]
+    source = tmp_path / "run.nc"
+    source.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    report = tmp_path / "run.json"
+    summary = compensate_program(hu40t_set, source, tmp_path / "run.comp.nc", report=report,
+                                 progress=False)
+    assert [line for line, _ in summary.passthrough] == [1, 2, 3, 4, 5]
+    points = json.loads(report.read_text())["points"]
+    # Every 20 mm move after line 6 is split in ceil(20 / 8) = 3 parts; line 6 is not.
+    assert {p["line"] for p in points if p["inserted"]} == set(range(7, 46))
+    assert sum(p["inserted"] for p in points) == 2 * 39
