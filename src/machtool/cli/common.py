@@ -147,6 +147,11 @@ def load_machine(args: argparse.Namespace) -> Machine:
     return Machine(description, load_errors(args, description))
 
 
+def errors_disabled(option: str | None) -> bool:
+    """True for ``--errors none`` (any case, blanks around): the error-free machine."""
+    return option is not None and option.strip().lower() == "none"
+
+
 def load_errors(args: argparse.Namespace, description: MachineDescription) -> ErrorSet:
     """The error set of a command: ``--errors FILE``, ``--errors none`` (the error-free
     machine), or the machine file's ``default_errors``.
@@ -164,7 +169,7 @@ def load_errors(args: argparse.Namespace, description: MachineDescription) -> Er
     """
     option = args.errors
     allow_large = bool(getattr(args, "allow_large_errors", False))
-    if option is not None and option.strip().lower() == "none":
+    if errors_disabled(option):
         return ErrorSet.zero()
     if option is not None:
         errors = load_error_file(option, allow_large=allow_large)

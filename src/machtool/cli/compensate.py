@@ -17,6 +17,7 @@ from machtool.cli.common import (
     check_finite,
     check_program_file,
     error_document,
+    errors_disabled,
     integer,
     json_errors,
     json_usage,
@@ -193,7 +194,7 @@ def _input_files(args: argparse.Namespace, description: MachineDescription, prog
         "--gcode" if args.gcode else "the machine's default_program": program}
     if args.errors is None:
         files["the machine's default_errors"] = description.default_errors
-    elif args.errors.lower() != "none":
+    elif not errors_disabled(args.errors):
         files["--errors"] = args.errors
     files["--tool-table"] = args.tool_table
     files["the machine file"] = description.file
