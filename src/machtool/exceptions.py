@@ -134,13 +134,18 @@ class CompensationError(MachtoolError):
         line: 1-based source line number of the block (``None`` outside a program).
         reason: What is wrong.
         valid: What would have been valid, or ``None``.
+        point: 0-based index of the point among those compensated together, when the core
+            raises it (the program pipeline turns it into ``line``), else ``None``.
     """
 
-    def __init__(self, line: int | None, reason: str, valid: str | None = None) -> None:
+    def __init__(self, line: int | None, reason: str, valid: str | None = None, *,
+                 point: int | None = None) -> None:
         self.line = line
         self.reason = reason
         self.valid = valid
-        where = f"line {line}: " if line is not None else ""
+        self.point = point
+        where = (f"line {line}: " if line is not None else
+                 f"point {point}: " if point is not None else "")
         message = f"{where}{reason}"
         if valid:
             message += f" ({valid})"

@@ -15,10 +15,12 @@ a five-axis machine: what remains is the one rotation the two rotary axes cannot
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, field, fields
+from typing import ClassVar
 
 import numpy as np
 
+from machtool.compensation.relevance import Relevance
 from machtool.machine import Machine
 from machtool.machine.machine import DesiredCutterLocations
 
@@ -36,6 +38,10 @@ class CompensationResult:
         converged: Whether the final proposed update was below the tolerance, (N,).
         last_update: Largest applied (or, when not converged, proposed) update of the last
             iteration, lengths in [m] and angles in [rad], (N,).
+        damping: Damping factor λ of the point's least squares (0: undamped; the regular
+            compensation never damps), (N,).
+        constrained: Whether a bound or a no-reversal constraint was active (the QP ran),
+            (N,); never for the regular compensation.
     """
 
     nominal: np.ndarray
@@ -45,6 +51,8 @@ class CompensationResult:
     iterations: np.ndarray
     converged: np.ndarray
     last_update: np.ndarray
+    damping: np.ndarray
+    constrained: np.ndarray
 
     @property
     def correction(self) -> np.ndarray:
@@ -215,7 +223,38 @@ def compensate(
         Q[moving] += step[~done]
         iterations[moving] += 1
         active = moving
-    return CompensationResult(Q0, Q, before, after, iterations, converged, last)
+    return CompensationResult(Q0, Q, before, after, iterations, converged, last, np.zeros(n),
+                              np.zeros(n, dtype=bool))
+
+
+@dataclass(frozen=True)
+class RegularCompensation:
+    """The regular compensation as a strategy of the program pipeline (Eq. 3-17, Fig. 3-3).
+
+    Every component of the twist is compensated in the least-squares sense (unweighted, in m and
+    rad, as in the thesis). ``relevance`` does not change the answer; it names the components
+    the compensability report judges (Table 5-1), so that the regular and the optimised modes
+    are compared on the same components (Table 5-4).
+
+    Attributes:
+        relevance: The components reported as relevant (default all six, tool frame).
+        tolerance_length: Convergence tolerance of linear-axis updates [m].
+        tolerance_angle: Convergence tolerance of rotary-axis updates [rad].
+        max_iterations: Iteration cap.
+    """
+
+    relevance: Relevance = field(default_factory=Relevance)
+    tolerance_length: float = 1e-12
+    tolerance_angle: float = 1e-9
+    max_iterations: int = 12
+    mode: ClassVar[str] = "regular"
+
+    def compensate(self, machine: Machine, targets: np.ndarray, *,
+                   dcl: DesiredCutterLocations | None = None) -> CompensationResult:
+        """Corrected commands of ``targets`` [m, rad], (N, n_axes) (see :func:`compensate`)."""
+        return compensate(machine, targets, tolerance_length=self.tolerance_length,
+                          tolerance_angle=self.tolerance_angle,
+                          max_iterations=self.max_iterations, dcl=dcl)
 
 
 def split_residual(machine: Machine, Q: np.ndarray, twist: np.ndarray,

@@ -1,0 +1,155 @@
+"""The per-point least squares of the optimised compensation, as a QP (SPEC §5).
+
+One Gauss–Newton iteration at one point solves, for the total correction ``y`` (µm, µrad)::
+
+    minimise   ½ ‖A y − b‖² + ½ ‖L y‖²      subject to   lower ≤ y ≤ upper
+
+with ``A = W F H J`` at the current axes, ``b = A y_k − W F H τ_k`` (``y_k`` the current
+correction, ``τ_k`` the twist there) and ``L`` the damping rows of
+:mod:`machtool.compensation.damping`. Where several corrections give the same least squares
+(fewer relevant components than axes: every process of Table 5-1), the smallest ``‖y‖`` is
+taken: the directions in the null space of ``[A; L]`` get the weight 1 in ``P``, which does
+not change the unconstrained answer (the minimum-norm solution has no component there) and
+makes the QP strictly convex. Without bounds the answer has the closed form
+:func:`closed_form` (pseudo-inverse of ``[A; L]``); :func:`build_problem` builds the
+:class:`qpsolvers.Problem` (as pink's ``build_ik``) and :func:`solve` solves it with any
+qpsolvers backend (OSQP by default).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import sys
+import warnings
+from collections.abc import Iterator
+
+import numpy as np
+import qpsolvers
+
+from machtool.exceptions import InvalidOptionError
+
+#: Singular values of ``[A; L]`` below this fraction of the largest are a null space.
+NULL_RTOL = 1e-12
+#: OSQP settings: the problem is in µm and µrad, corrections ~100: polish gives the active
+#: set's exact solution.
+OSQP_SETTINGS = {"eps_abs": 1e-13, "eps_rel": 1e-13, "polishing": True, "max_iter": 200_000,
+                 "verbose": False}
+
+
+def _augmented(A: np.ndarray, L: np.ndarray) -> np.ndarray:
+    return np.concatenate([A, L], axis=-2)
+
+
+def closed_form(A: np.ndarray, L: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Minimum-norm minimiser of ``‖A y − b‖² + ‖L y‖²``, batched.
+
+    Args:
+        A: Relevant Jacobians, (N, m, n) [µm/µm, µm/µrad].
+        L: Damping rows, (N, k, n).
+        b: Right-hand sides, (N, m) [µm, µrad].
+
+    Returns:
+        ``y`` (N, n) [µm, µrad]: ``[A; L]⁺ [b; 0]``.
+    """
+    U, s, Vt = np.linalg.svd(_augmented(A, L), full_matrices=False)
+    keep = s > NULL_RTOL * s[:, :1]
+    inverse = np.divide(1.0, s, out=np.zeros_like(s), where=keep)
+    m = A.shape[1]
+    coefficients = np.einsum("nim,ni->nm", U[:, :m, :], b) * inverse
+    return np.einsum("nmj,nm->nj", Vt, coefficients)
+
+
+def build_problem(A: np.ndarray, L: np.ndarray, b: np.ndarray, lower: np.ndarray,
+                  upper: np.ndarray) -> qpsolvers.Problem:
+    """The QP of one point and iteration (module docstring), not solved.
+
+    Args:
+        A: Relevant Jacobian (m, n) [µm/µm, µm/µrad].
+        L: Damping rows (k, n).
+        b: Right-hand side (m,) [µm, µrad].
+        lower: Lower bounds of the correction (n,) [µm, µrad], ``-inf`` for none.
+        upper: Upper bounds (n,), ``inf`` for none.
+
+    Returns:
+        ``P = Vᵀ diag(σ² or 1) V`` (``[A; L] = U diag(σ) V``; 1 on its null space),
+        ``q = −Aᵀ b``, and the finite bounds as ``G y <= h`` (none: no constraint).
+
+    Raises:
+        InvalidOptionError: ``lower > upper`` somewhere (no feasible correction).
+    """
+    if np.any(lower > upper):
+        k = int(np.flatnonzero(lower > upper)[0])
+        raise InvalidOptionError(f"bounds[{k}]", (float(lower[k]), float(upper[k])),
+                                 "lower <= upper")
+    _, s, Vt = np.linalg.svd(_augmented(A, L), full_matrices=True)
+    n = A.shape[1]
+    curvature = np.ones(n)
+    curvature[:len(s)] = np.where(s > NULL_RTOL * s[0], s * s, 1.0)
+    P = (Vt.T * curvature) @ Vt
+    P = 0.5 * (P + P.T)
+    # Only the finite bounds become constraints (G y <= h): OSQP 1.1, through qpsolvers, gave
+    # a "solved" answer of 1e9 for a problem whose bounds were all infinite.
+    eye = np.eye(n)
+    rows = [eye[k] for k in range(n) if np.isfinite(upper[k])] + \
+        [-eye[k] for k in range(n) if np.isfinite(lower[k])]
+    limits = [upper[k] for k in range(n) if np.isfinite(upper[k])] + \
+        [-lower[k] for k in range(n) if np.isfinite(lower[k])]
+    if not rows:
+        return qpsolvers.Problem(P, -A.T @ b)
+    return qpsolvers.Problem(P, -A.T @ b, G=np.array(rows), h=np.array(limits, dtype=float))
+
+
+def solve(problem: qpsolvers.Problem, solver: str = "osqp") -> qpsolvers.Solution:
+    """Solve a problem of :func:`build_problem` with a qpsolvers backend.
+
+    Args:
+        problem: The QP.
+        solver: A backend in ``qpsolvers.available_solvers``; OSQP gets
+            :data:`OSQP_SETTINGS`.
+
+    Raises:
+        InvalidOptionError: The backend is not installed.
+    """
+    if solver not in qpsolvers.available_solvers:
+        raise InvalidOptionError("--solver", solver, "one of the installed qpsolvers backends: "
+                                 + ", ".join(qpsolvers.available_solvers))
+    settings = OSQP_SETTINGS if solver == "osqp" else {}
+    if solver == "osqp":
+        from scipy import sparse  # qpsolvers' OSQP backend takes CSC matrices
+
+        problem = qpsolvers.Problem(
+            sparse.csc_matrix(problem.P), problem.q,
+            G=None if problem.G is None else sparse.csc_matrix(problem.G), h=problem.h)
+    with _stdout_to_stderr(), warnings.catch_warnings():
+        # OSQP 1.1 announces a future default (raise_error) qpsolvers does not set.
+        warnings.filterwarnings("ignore", category=PendingDeprecationWarning)
+        return qpsolvers.solve_problem(problem, solver=solver, **settings)
+
+
+@contextlib.contextmanager
+def _stdout_to_stderr() -> Iterator[None]:
+    """Send what C code prints on file descriptor 1 to 2 for the block: OSQP 1.1 prints
+    "Polishing not needed - no active set detected at optimal point" from its C library,
+    ``verbose=False`` notwithstanding, which would corrupt ``--json`` output on stdout."""
+    try:
+        descriptor = sys.stdout.fileno()
+    except (AttributeError, OSError, ValueError):  # an in-memory stream: nothing to protect
+        yield
+        return
+    sys.stdout.flush()
+    saved = os.dup(descriptor)
+    try:
+        os.dup2(sys.stderr.fileno() if _has_fileno(sys.stderr) else saved, descriptor)
+        yield
+    finally:
+        os.dup2(saved, descriptor)
+        os.close(saved)
+
+
+def _has_fileno(stream: object) -> bool:
+    try:
+        stream.fileno()  # type: ignore[attr-defined]
+    except (AttributeError, OSError, ValueError):
+        return False
+    return True
