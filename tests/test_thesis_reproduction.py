@@ -7,7 +7,7 @@ Three printed programs of the thesis are compared with what machtool computes:
   and its tool axis makes 30° with the circle's axis: a cone; with the opposite directions it is
   no cone (SPEC §2, "evidence");
 - the compensated slot of Table 3-3 (first error set of Table 3-2, tool length 157.3 mm, §3.6);
-- the regular compensated cone of Fig. 5-9a.
+- the regular compensated cone of Fig. 5-9a, and the optimised one of Fig. 5-9b.
 
 Only the printed thesis numbers are typed in below (each quoted with its source); everything
 else is computed. What matches is asserted; what does not is asserted to stay different (so that
@@ -77,6 +77,35 @@ N80 X-52.3297 Y76.2413 Z161.324 B56.874 C12.7084 F2170.336;
 N81 X-53.1435 Y78.0933 Z160.6619 B56.963 C12.1954 F2170.362;
 N82 X-53.9453 Y79.9413 Z159.9888 B57.048 C11.6824 F2170.334;
 N83 X-54.7391 Y81.7843 Z159.3018 B57.13 C11.1684 F2170.372;
+"""
+
+#: Givi 2015, Fig. 5-9b ("optimized compensated G-code for machining the cone frustum").
+FIG_5_9B = """
+N59 X-33.6254 Y37.8442 Z171.866 B54.3 C23.0517 F2636.311;
+N60 X-34.6645 Y39.809 Z171.483 B54.464 C22.5337 F2109.089;
+N61 X-35.4908 Y41.3799 Z171.165 B54.593 C22.1187 F2636.337;
+N62 X-36.5149 Y43.3427 Z170.752 B54.751 C21.5997 F2109.081;
+N63 X-37.3272 Y44.9115 Z170.411 B54.875 C21.1847 F2636.322;
+N64 X-38.3314 Y46.8712 Z169.97 B55.026 C20.6647 F2109.081;
+N65 X-39.3285 Y48.829 Z169.514 B55.174 C20.1447 F2109.094;
+N66 X-40.3137 Y50.7847 Z169.042 B55.318 C19.6237 F2109.085;
+N67 X-41.096 Y52.3505 Z168.652 B55.431 C19.2057 F2636.33;
+N68 X-42.0652 Y54.3032 Z168.151 B55.569 C18.6837 F2109.087;
+N69 X-42.8306 Y55.8629 Z167.74 B55.676 C18.2657 F2636.331;
+N70 X-43.7797 Y57.8106 Z167.213 B55.807 C17.7426 F2109.086;
+N71 X-44.5351 Y59.3673 Z166.778 B55.91 C17.3236 F2636.339;
+N72 X-45.4643 Y61.31 Z166.224 B56.034 C16.7996 F2109.073;
+N73 X-46.3596 Y63.1936 Z165.67 B56.152 C16.2906 F2170.361;
+N74 X-47.2428 Y65.0762 Z165.103 B56.265 C15.7796 F2170.347;
+N75 X-48.1181 Y66.9538 Z164.521 B56.376 C15.2696 F2170.346;
+N76 X-48.9803 Y68.8274 Z163.927 B56.482 C14.7586 F2170.352;
+N77 X-49.8366 Y70.699 Z163.317 B56.586 C14.2466 F2170.339;
+N78 X-50.6789 Y72.5656 Z162.696 B56.685 C13.7346 F2170.363;
+N79 X-51.5122 Y74.4261 Z162.061 B56.781 C13.2226 F2170.355;
+N80 X-52.3375 Y76.2847 Z161.412 B56.874 C12.7096 F2170.336;
+N81 X-53.1508 Y78.1362 Z160.75 B56.963 C12.1966 F2170.362;
+N82 X-53.9522 Y79.9837 Z160.077 B57.048 C11.6836 F2170.334;
+N83 X-54.7455 Y81.8262 Z159.39 B57.13 C11.1696 F2170.372;
 """
 
 #: Givi 2015, Table 3-3, right column ("Compensated ephemeral G-code for the first slot's half
@@ -434,9 +463,8 @@ def test_cone_other_words_against_figure_5_9a(machines) -> None:
     - C: −19.4 … −18.3 µrad / −12 … −10 µrad (printed to 0.0001° = 1.7 µrad): same sign,
       1.6–1.8 times the printed size.
 
-    Fig. 5-9b (optimised compensation, relevant EZV EBV ECV of Table 5-1) keeps every Z word
-    of Fig. 5-8 unchanged and B as in Fig. 5-9a; optimised compensation is not implemented
-    yet, so it is not compared.
+    Fig. 5-9b (optimised compensation) is compared in
+    :func:`test_optimised_cone_against_figure_5_9b`.
     """
     program = _cone_blocks()
     theirs = _printed(FIG_5_9A) - program
@@ -455,3 +483,49 @@ def test_cone_other_words_against_figure_5_9a(machines) -> None:
     # C: same sign, larger than printed.
     ratio = ours[:, 4] / theirs[:, 4]
     assert np.all((ratio > 1.3) & (ratio < 2.2))
+
+
+def _cone_axis() -> np.ndarray:
+    """The circle axis of the cone's tool tips in W (the normal of their plane), unit."""
+    program = _cone_blocks()
+    R, p = Machine.from_file("hu40t").tool_in_workpiece(_to_si(program), actual=False)
+    tips = p * MM_PER_M
+    _, _, vt = np.linalg.svd(tips - tips.mean(axis=0))
+    return vt[2] if vt[2] @ R[:, :, 2].mean(axis=0) > 0 else -vt[2]
+
+
+def test_optimised_cone_against_figure_5_9b(machines) -> None:
+    """Flank milling of the cone (Table 5-1: EZV EBV ECV in the cone's feature frame,
+    Eq. 5-21..5-25, cone axis fitted to Fig. 5-8's tips), first set, 157.3 mm, damping auto.
+
+    Measured (ours / printed, printed − original):
+
+    - Z: |ΔZ| ≤ 0.003 µm / every Z word unchanged: **reproduced** (the surface normal of the
+      cone is what EZV measures, and the optimised mode leaves the rest alone);
+    - Y: −21.9 … −10.5 µm / +21.2 … +13.2 µm: the same sizes, within 2.7 µm, opposite sign;
+    - X: −56.9 … −55.5 µm / +53.6 … +71.5 µm: opposite sign, within 15 µm in size;
+    - B: +53.0 µrad / −52.4 µrad: the same size, opposite sign (as in Fig. 5-9a);
+    - C: −6.6 … −6.2 µrad / +10.5 … +12.2 µrad.
+
+    The linear 1-norm per block falls from 150 µm (regular) to 73 µm (−51 %); the thesis
+    reports up to 75 % (§5.7.4).
+    """
+    from machtool.compensation import OptimisedCompensation, RegularCompensation, Relevance
+
+    program = _cone_blocks()
+    machine = machines["first", SLOT_TOOL_MM]
+    strategy = OptimisedCompensation(Relevance.of("flank-cone", cone_axis=tuple(_cone_axis())))
+    result = strategy.compensate(machine, _to_si(program))
+    ours = np.column_stack((result.correction[:, :3] * MM_PER_M,
+                            np.degrees(result.correction[:, 3:])))
+    theirs = _printed(FIG_5_9B) - program
+    assert np.all(theirs[:, 2] == 0.0)
+    assert np.abs(ours[:, 2]).max() * UM_PER_MM < 0.005
+    np.testing.assert_allclose(theirs[:, 1], -ours[:, 1], rtol=0, atol=0.003)
+    np.testing.assert_allclose(theirs[:, 0], -ours[:, 0], rtol=0, atol=0.016)
+    np.testing.assert_allclose(theirs[:, 3], -ours[:, 3], rtol=0, atol=0.0005)
+    assert np.all(ours[:, 4] < 0) and np.all(theirs[:, 4] > 0)
+    regular = RegularCompensation().compensate(machine, _to_si(program))
+    linear = np.abs(result.correction[:, :3]).sum(axis=1).mean()
+    assert linear < 0.55 * np.abs(regular.correction[:, :3]).sum(axis=1).mean()
+    assert not np.any(result.damping) and np.all(result.converged)

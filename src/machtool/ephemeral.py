@@ -5,7 +5,8 @@ Data flow, one chunk of blocks at a time (a million-block program never sits in 
     G-code lines ──reader──▶ blocks with absolute axis targets [mm, deg]
       ──split──▶ points: block end points + intermediate points along long feed moves
       ──axes──▶ machine axis commands q0 [m, rad] (TCP programs: nominal inverse kinematics)
-      ──compensate──▶ q0 + Δ (regular Gauss–Newton, :mod:`machtool.compensation`)
+      ──compensate──▶ q0 + Δ (the strategy: regular Gauss–Newton or optimised,
+                     :mod:`machtool.compensation`), judged: ratios, relevant residuals, flags
       ──checks──▶ finite, within axis limits, |Δ| ≤ max correction
       ──writer──▶ G-code lines (TCP programs: nominal forward kinematics back to X Y Z)
 
@@ -43,7 +44,7 @@ import sys
 import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field, fields, replace
 from enum import Enum
 from itertools import chain
 from pathlib import Path
@@ -52,7 +53,15 @@ from typing import IO
 import numpy as np
 
 from machtool.atomic import AtomicFiles, check_outputs
-from machtool.compensation import compensate
+from machtool.compensation import (
+    CompensabilitySummary,
+    CompensationStrategy,
+    Criteria,
+    RegularCompensation,
+    assess,
+)
+from machtool.compensation.compensability import FLAGS, Compensability
+from machtool.compensation.regular import CompensationResult
 from machtool.errors.errorset import ErrorSet
 from machtool.exceptions import (
     CompensationError,
@@ -120,6 +129,8 @@ class EphemeralOptions:
             them (a five-axis machine runs a three-axis program with its rotary axes at home).
             Linear axes are never assumed: blocks before every linear axis has been commanded
             are written unchanged and reported.
+        compensation: The compensation strategy (regular, the default, or optimised).
+        criteria: When a point is flagged uncompensable or incommensurate.
     """
 
     max_segment: float = 8.0
@@ -133,6 +144,8 @@ class EphemeralOptions:
     chunk_blocks: int = 20000
     jobs: int = 0
     rotary_start_known: bool = True
+    compensation: CompensationStrategy = field(default_factory=RegularCompensation)
+    criteria: Criteria = field(default_factory=Criteria)
 
     def __post_init__(self) -> None:
         """Refuse values outside their domains: NaN fails every comparison, so a NaN limit
@@ -201,6 +214,8 @@ class EphemeralSummary:
         mean_iterations: Mean updates per point.
         unconverged: Points whose last update was still above the tolerance.
         seconds: Wall time.
+        mode: ``regular`` or ``optimised``.
+        compensability: Correction 1-norms, relevant and irrelevant residuals, flags.
     """
 
     source: str
@@ -219,6 +234,8 @@ class EphemeralSummary:
     mean_iterations: float = 0.0
     unconverged: int = 0
     seconds: float = 0.0
+    mode: str = "regular"
+    compensability: CompensabilitySummary | None = None
 
     def as_dict(self) -> dict:
         """JSON-ready summary, errors in µm / µrad."""
@@ -233,6 +250,9 @@ class EphemeralSummary:
                                 "angle": self.max_after_angle * URAD_PER_RAD},
             "iterations": {"max": self.max_iterations, "mean": self.mean_iterations},
             "unconverged_points": self.unconverged, "seconds": self.seconds,
+            "mode": self.mode,
+            "compensability": None if self.compensability is None
+            else self.compensability.as_dict(),
         }
 
 
@@ -291,11 +311,17 @@ class PointCompensator:
     Args:
         machines: The machine (per tool length) and error set.
         options: The program frame and the safety limits.
+        strategy: How corrections are computed; default ``options.compensation``.
     """
 
-    def __init__(self, machines: MachineSet, options: EphemeralOptions) -> None:
+    def __init__(self, machines: MachineSet, options: EphemeralOptions,
+                 strategy: CompensationStrategy | None = None) -> None:
         self.machines = machines
         self.options = options
+        self.strategy = options.compensation if strategy is None else strategy
+        #: The last point :meth:`run` compensated, (programmed, corrected) [m, rad]: the
+        #: predecessor of the next run's first point (no-reversal constraints).
+        self.previous: tuple[np.ndarray, np.ndarray] | None = None
         machine = machines.default
         self.rotary = machine.rotary
         self.axis_names = machine.axis_names
@@ -386,11 +412,26 @@ class PointCompensator:
         return (np.sum(np.abs(step[:, lin]), axis=1)
                 + np.sum(np.abs(step[:, rot]), axis=1) / DEG_PER_RAD * radius)
 
-    def run(self, machine: Machine, program: np.ndarray, lines: np.ndarray):
-        """Compensate points given in program units; returns (result, compensated program)."""
+    def run(self, machine: Machine, program: np.ndarray, lines: np.ndarray
+            ) -> tuple[CompensationResult, np.ndarray, Compensability]:
+        """Compensate points given in program units, in program order.
+
+        Returns:
+            ``(result, compensated program [mm, deg], compensability)``.
+
+        Raises:
+            CompensationError: Naming the line of a point that cannot be compensated safely.
+        """
         targets = self.axes_of(machine, program)
         dcl = machine.desired_cutter_locations(targets)
-        result = compensate(machine, targets, dcl=dcl)
+        try:
+            result = self.strategy.compensate(machine, targets, dcl=dcl,
+                                              previous=self.previous)
+        except CompensationError as error:
+            if error.line is not None or error.point is None:
+                raise
+            raise CompensationError(int(lines[error.point]), error.reason,
+                                    error.valid) from None
         correction = result.correction
         compensated = result.compensated
         bad = ~np.all(np.isfinite(compensated), axis=1) | ~np.all(np.isfinite(result.after),
@@ -426,7 +467,11 @@ class PointCompensator:
         if not np.all(np.isfinite(out)):
             i = int(np.flatnonzero(~np.all(np.isfinite(out), axis=1))[0])
             raise CompensationError(int(lines[i]), "the compensated program value is not finite")
-        return result, out
+        assessment = assess(machine, result, self.strategy.relevance, dcl,
+                            self.options.criteria)
+        if len(targets):
+            self.previous = (targets[-1].copy(), result.compensated[-1].copy())
+        return result, out, assessment
 
 
 @dataclass
@@ -442,6 +487,7 @@ class _Report:
     before: list[np.ndarray] = field(default_factory=list)
     after: list[np.ndarray] = field(default_factory=list)
     iterations: list[np.ndarray] = field(default_factory=list)
+    assessments: list[Compensability] = field(default_factory=list)
 
 
 class KnownAxes:
@@ -527,6 +573,7 @@ class _ChunkDetail:
         before: Twist before [m, rad], (M, 6).
         after: Twist after [m, rad], (M, 6).
         iterations: Updates per point, (M,).
+        assessment: Compensability per point (ratios, relevant residuals, λ, flags).
     """
 
     nominal_program: np.ndarray
@@ -535,6 +582,7 @@ class _ChunkDetail:
     before: np.ndarray
     after: np.ndarray
     iterations: np.ndarray
+    assessment: Compensability
 
 
 @dataclass
@@ -553,6 +601,7 @@ class _ChunkOutput:
         unconverged: Points not converged.
         split_points: Points inserted by splitting long feed moves (the other inserted points
             are chord ends of linearised arcs).
+        compensability: The chunk's compensability statistics.
         detail: Per-point values, only when a report is written.
     """
 
@@ -566,6 +615,7 @@ class _ChunkOutput:
     iterations_max: int
     unconverged: int
     split_points: int
+    compensability: CompensabilitySummary
     detail: _ChunkDetail | None
 
 
@@ -847,27 +897,56 @@ def _compensate_chunk(compensator: PointCompensator, data: _ChunkInput, detail: 
     tools = data.tools[point_block]
     lines = data.lines[point_block]
     tool_lengths = np.unique(tools)
+    relevance = compensator.strategy.relevance
+    statistics = CompensabilitySummary(relevance.components, relevance.irrelevant)
+    assessments: list[tuple[slice | np.ndarray, Compensability]] = []
     for tool in tool_lengths:
         machine = compensator.machines.get(None if np.isnan(tool) else float(tool))
         # One tool (most chunks): a slice, so that nothing is gathered or scattered by mask.
         mask = (slice(None) if len(tool_lengths) == 1
                 else np.isnan(tools) if np.isnan(tool) else tools == tool)
-        result, out_program[mask] = compensator.run(machine, program[mask], lines[mask])
+        if len(tool_lengths) > 1:  # groups are not in program order: no predecessor
+            compensator.previous = None
+        result, out_program[mask], assessment = compensator.run(machine, program[mask],
+                                                                lines[mask])
+        statistics.add(assessment, lines[mask])
+        assessments.append((mask, assessment))
         nominal[mask] = result.nominal
         compensated[mask] = result.compensated
         before[mask] = result.before
         after[mask] = result.after
         iterations[mask] = result.iterations
         unconverged += int(np.count_nonzero(~result.converged))
+    if len(tool_lengths) > 1:
+        compensator.previous = None
     maxima = tuple(float(np.sqrt(np.max(np.einsum("ij,ij->i", t[:, k], t[:, k]))))
                    for t in (before, after) for k in (slice(0, 3), slice(3, 6)))
     return _ChunkOutput(
         program=out_program, digits=fixed_digits(out_program, compensator.decimals),
         point_block=point_block, inserted=inserted, feeds=feeds, maxima=maxima,
         iterations_sum=int(iterations.sum()), iterations_max=int(iterations.max()),
-        unconverged=unconverged, split_points=split_points,
-        detail=_ChunkDetail(program, nominal, compensated, before, after, iterations)
-        if detail else None)
+        unconverged=unconverged, split_points=split_points, compensability=statistics,
+        detail=_ChunkDetail(program, nominal, compensated, before, after, iterations,
+                            _in_order(assessments, n)) if detail else None)
+
+
+def _in_order(parts: list[tuple[slice | np.ndarray, Compensability]], n: int
+              ) -> Compensability:
+    """The per-point assessments of a chunk's tool-length groups, in output order."""
+    if len(parts) == 1:
+        return parts[0][1]
+    first = parts[0][1]
+    values = {}
+    for f in fields(Compensability):
+        sample = getattr(first, f.name)
+        if isinstance(sample, np.ndarray):
+            array = np.empty((n, *sample.shape[1:]), dtype=sample.dtype)
+            for mask, assessment in parts:
+                array[mask] = getattr(assessment, f.name)
+            values[f.name] = array
+        else:
+            values[f.name] = sample
+    return Compensability(**values)
 
 
 def _check_program_points(chunk: Sequence[Block | LineRun], result: _ChunkOutput,
@@ -1007,6 +1086,10 @@ def _write_chunk(chunk: Sequence[Block | LineRun], result: _ChunkOutput | _Overs
     summary.max_after_angle = max(summary.max_after_angle, result.maxima[3])
     summary.max_iterations = max(summary.max_iterations, result.iterations_max)
     summary.mean_iterations += result.iterations_sum
+    if summary.compensability is None:
+        summary.compensability = result.compensability
+    else:
+        summary.compensability.merge(result.compensability)
     if report is not None:
         rotary = compensator.rotary
         motion_lines = np.concatenate(
@@ -1023,6 +1106,7 @@ def _write_chunk(chunk: Sequence[Block | LineRun], result: _ChunkOutput | _Overs
         report.before.append(detail.before)
         report.after.append(detail.after)
         report.iterations.append(detail.iterations)
+        report.assessments.append(detail.assessment)
 
 
 def _counted_lines(stream: IO[str], progress: Callable[[int], object] | None
@@ -1098,6 +1182,8 @@ def _run_worker(data: _ChunkInput, detail: bool) -> _ChunkOutput | _Oversized:
 
 
 def _jobs(options: EphemeralOptions, source: Path) -> int:
+    if getattr(options.compensation, "no_reversal", False):
+        return 0  # each chunk's first point needs the corrected end of the chunk before it
     if options.jobs > 0:
         return options.jobs if options.jobs > 1 else 0
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
@@ -1167,7 +1253,7 @@ def _compensate_program(machines: MachineSet, source: str | os.PathLike[str],
     started = time.perf_counter()
     compensator = PointCompensator(machines, options)
     reader_options = options.reader_options
-    summary = EphemeralSummary(str(source), str(output))
+    summary = EphemeralSummary(str(source), str(output), mode=options.compensation.mode)
     rep = _Report() if report is not None else None
     bar = _progress_bar(source, progress)
     try:
@@ -1339,11 +1425,12 @@ def _write_report(stream: IO[str], rep: _Report, summary: EphemeralSummary,
         iterations = np.concatenate(rep.iterations)
         program_nominal = np.concatenate(rep.program_nominal)
         program_compensated = np.concatenate(rep.program_compensated)
+        judged = _assessment_rows(rep.assessments)
         # Whole-array conversions first: iterating numpy rows costs microseconds a value.
         rows = zip(lines.tolist(), inserted.tolist(), nominal.tolist(), compensated.tolist(),
                    before.tolist(), after.tolist(), iterations.tolist(),
-                   program_nominal.tolist(), program_compensated.tolist(), strict=True)
-        for line, ins, nom, comp, bef, aft, its, pnom, pcomp in rows:
+                   program_nominal.tolist(), program_compensated.tolist(), judged, strict=True)
+        for line, ins, nom, comp, bef, aft, its, pnom, pcomp, judgement in rows:
             point = {
                 "line": line, "inserted": ins,
                 "nominal": dict(zip(names, nom, strict=True)),
@@ -1351,6 +1438,7 @@ def _write_report(stream: IO[str], rep: _Report, summary: EphemeralSummary,
                 "before": dict(zip(TWIST_NAMES, bef, strict=True)),
                 "after": dict(zip(TWIST_NAMES, aft, strict=True)),
                 "iterations": its,
+                **judgement,
             }
             if tcp:
                 point["program_nominal"] = dict(zip(names, pnom, strict=True))
@@ -1360,6 +1448,26 @@ def _write_report(stream: IO[str], rep: _Report, summary: EphemeralSummary,
               "program_frame": compensator.options.program_frame.value,
               "summary": summary.as_dict()}
     stream.writelines(_json_lines(header, "points", points))
+
+
+def _assessment_rows(assessments: list[Compensability]) -> list[dict]:
+    """Per point of the report: ratios (None when infinite), flag, relevant components
+    before and after [µm, µrad] and λ."""
+    rows: list[dict] = []
+    for a in assessments:
+        scale = np.array([UM_PER_M if n in TWIST_NAMES[:3] else URAD_PER_RAD
+                          for n in a.components])
+        ratios = [[v if math.isfinite(v) else None for v in r.tolist()]
+                  for r in (a.r_linear, a.r_angular)]
+        names = [f.value for f in FLAGS]
+        for rl, ra, flag, bef, aft, lam in zip(
+                *ratios, a.flags.tolist(), (a.relevant_before * scale).tolist(),
+                (a.relevant_after * scale).tolist(), a.damping.tolist(), strict=True):
+            rows.append({"R_linear": rl, "R_angular": ra, "flag": names[flag],
+                         "relevant_before": dict(zip(a.components, bef, strict=True)),
+                         "relevant_after": dict(zip(a.components, aft, strict=True)),
+                         "lambda": lam})
+    return rows
 
 
 def _json_lines(header: dict, key: str, items: list) -> Iterator[str]:

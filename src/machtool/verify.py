@@ -33,6 +33,7 @@ import qpsolvers
 from qpsolvers.warnings import SparseConversionWarning
 
 from machtool.compensation import split_residual
+from machtool.compensation.damping import DEFAULT_THRESHOLD
 from machtool.ephemeral import (
     EphemeralOptions,
     KnownAxes,
@@ -380,9 +381,21 @@ def _half_units(options: EphemeralOptions, rotary: np.ndarray, inch: np.ndarray)
     return np.where(rotary[None, :], angle, linear)
 
 
+def _selected(selector: np.ndarray | None, twists: np.ndarray) -> np.ndarray:
+    """The relevant components of twists in their feature frame (all of them: ``None``)."""
+    return twists if selector is None else np.einsum("nij,nj->ni", selector, twists)
+
+
+def _damping_threshold(strategy: object) -> float:
+    """Singular values of the relevant Jacobian below which verify, like the optimised
+    compensation's damping, does not judge the residual (the default ε when undamped)."""
+    damping = getattr(strategy, "damping", None)
+    return DEFAULT_THRESHOLD if damping is None else damping.threshold
+
+
 def _beyond_resolution(machine, compensator: PointCompensator, C: np.ndarray, Q0: np.ndarray,
-                       compensable: np.ndarray, half: np.ndarray, tangents: np.ndarray
-                       ) -> np.ndarray:
+                       compensable: np.ndarray, half: np.ndarray, tangents: np.ndarray,
+                       selector: np.ndarray | None = None) -> np.ndarray:
     """Compensable residual left after the best change of the written words within ±half.
 
     The residual changes by ``J_p δ`` for a change ``δ`` of the program words, ``J_p`` the
@@ -394,6 +407,8 @@ def _beyond_resolution(machine, compensator: PointCompensator, C: np.ndarray, Q0
     """
     Qc = compensator.axes_of(machine, C)
     _, J = machine.twists_and_jacobians(Qc, targets=Q0)
+    if selector is not None:
+        J = selector @ J
     n = C.shape[1]
     D = np.empty((len(C), n, n))
     for k in range(n):
@@ -403,7 +418,10 @@ def _beyond_resolution(machine, compensator: PointCompensator, C: np.ndarray, Q0
             / 2e-4
     Jp = J @ D
     JT = np.swapaxes(Jp, 1, 2)
-    delta = np.linalg.solve(JT @ Jp, JT @ compensable[:, :, None])[:, :, 0]
+    if selector is None:
+        delta = np.linalg.solve(JT @ Jp, JT @ compensable[:, :, None])[:, :, 0]
+    else:  # fewer relevant components than words: the smallest change
+        delta = (np.linalg.pinv(Jp, rcond=1e-12) @ compensable[:, :, None])[:, :, 0]
     explained = (Jp @ np.clip(delta, -half, half)[:, :, None])[:, :, 0]
     left = compensable - explained
     # Where clipping leaves something (or the target may slide along its path), the clipped
@@ -479,6 +497,8 @@ def verify_program(
     """
     options = options or EphemeralOptions()
     compensator = PointCompensator(machines, options)
+    relevance = compensator.strategy.relevance
+    threshold = _damping_threshold(compensator.strategy)
     axes = compensator.axis_names
     rotary = compensator.rotary
     original_program = _read_program(Path(original), options, axes, rotary)
@@ -532,12 +552,16 @@ def verify_program(
             targets[~ends], tangents[~ends] = _best_on_path(
                 machine, compensator, Qc[~ends], starts[segment[ins]], P[segment[ins]], lever)
         Q0 = compensator.axes_of(machine, targets)
-        before[mask] = machine.twists(Q0)
-        residual[mask] = machine.twists(Qc, targets=Q0)
-        compensable[mask], uncompensable[mask] = split_residual(machine, Qc, residual[mask], Q0)
+        selector = None if relevance.is_everything else relevance.selectors(
+            machine.desired_cutter_locations(Q0))
+        before[mask] = _selected(selector, machine.twists(Q0))
+        residual[mask] = _selected(selector, machine.twists(Qc, targets=Q0))
+        compensable[mask], uncompensable[mask] = split_residual(
+            machine, Qc, residual[mask], Q0, projection=selector,
+            threshold=0.0 if selector is None else threshold)
         half = _half_units(options, rotary, c_inch[mask])
         beyond[mask] = _beyond_resolution(machine, compensator, C[mask], Q0,
-                                          compensable[mask], half, tangents)
+                                          compensable[mask], half, tangents, selector)
     unchanged = np.zeros(len(C), dtype=bool)
     ends = matched >= 0
     unchanged[ends] = np.all(C[ends] == P[matched[ends]], axis=1)

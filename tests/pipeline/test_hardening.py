@@ -378,8 +378,14 @@ def test_a_chunk_of_many_points_is_compensated_in_pieces_as_in_small_chunks(
     small, small_summary, _ = _run(hu40t_set, source, "small.nc", max_segment=0.05,
                                    chunk_blocks=10)
     assert whole == small
-    assert {**summary.__dict__, "seconds": 0, "output": ""} == \
-        {**small_summary.__dict__, "seconds": 0, "output": ""}
+    assert {**summary.__dict__, "seconds": 0, "output": "", "compensability": None} == \
+        {**small_summary.__dict__, "seconds": 0, "output": "", "compensability": None}
+    # The 1-norm sums add the points in another grouping: equal to rounding.
+    ours, theirs = summary.compensability.__dict__, small_summary.compensability.__dict__
+    sums = ("linear_norm_sum", "rotary_norm_sum")
+    assert {k: v for k, v in ours.items() if k not in sums} == \
+        {k: v for k, v in theirs.items() if k not in sums}
+    assert [ours[k] for k in sums] == pytest.approx([theirs[k] for k in sums], rel=1e-12)
     pooled, _, _ = _run(hu40t_set, source, "pooled.nc", max_segment=0.05, jobs=2)
     assert pooled == whole
 

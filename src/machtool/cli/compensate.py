@@ -26,6 +26,16 @@ from machtool.cli.common import (
     twist_dict,
     xacro_arguments,
 )
+from machtool.cli.modes import (
+    AUTO,
+    add_mode_arguments,
+    add_relevance_arguments,
+    criteria_of,
+    describe,
+    relevance_of,
+    strategy_of,
+)
+from machtool.compensation import RegularCompensation
 from machtool.ephemeral import (
     EphemeralOptions,
     MachineSet,
@@ -107,7 +117,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
         "compensate", help="write the compensated (ephemeral) G-code of a program",
         description="Compensate every motion block of a G-code program for the machine's "
-                    "geometric errors (regular Gauss-Newton compensation, Givi 2015 ch. 3).")
+                    "geometric errors (regular Gauss-Newton compensation, Givi 2015 ch. 3, or "
+                    "the optimised one of ch. 5: relevant components, damped, bounded).")
     add_machine_arguments(parser)
     parser.add_argument("--gcode", metavar="FILE",
                         help="program to compensate (default: the machine's example program)")
@@ -136,6 +147,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                              "writes (default 0: one per core for programs over 5 MB, none "
                              "below; 1: none)")
     _add_program_options(parser)
+    add_mode_arguments(parser, damping_default=AUTO)
     parser.set_defaults(run=run_compensate)
 
     parser = subparsers.add_parser(
@@ -161,6 +173,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--all", action="store_true", help="print every point, not only the "
                         "worst ones")
     _add_program_options(parser)
+    add_relevance_arguments(parser)
     parser.set_defaults(run=run_verify)
 
 
@@ -219,7 +232,8 @@ def run_compensate(args: argparse.Namespace) -> int:
         raise MachtoolError(f"--max-segment {args.max_segment}: must be >= 0 (0: no splitting)")
     options = _options(
         args, max_segment=args.max_segment, max_correction_length=args.max_correction,
-        jobs=args.jobs,
+        jobs=args.jobs, compensation=strategy_of(args, description),
+        criteria=criteria_of(args),
         max_correction_angle=args.max_correction_angle,
         writer=WriterOptions(marker=args.marker, length_decimals=args.length_decimals,
                              inch_decimals=args.length_decimals + 1,
@@ -237,14 +251,43 @@ def run_compensate(args: argparse.Namespace) -> int:
         print(f"  points          {summary.points} compensated, {summary.inserted} inserted "
               f"along long moves, {summary.arc_points} arc chord points")
         print(f"  max |error|     before {before['length']:.3f} µm, {before['angle']:.3f} µrad")
+        remains = ("the angular part that remains is the rotation the rotary axes cannot "
+                   "produce" if options.compensation.mode == "regular" else
+                   "all six components: the irrelevant ones are left alone")
         print(f"                  after  {after['length']:.6f} µm, {after['angle']:.3f} µrad "
-              "(the angular part that remains is the rotation the rotary axes cannot produce)")
+              f"({remains})")
         print(f"  iterations      max {summary.max_iterations}, mean "
               f"{summary.mean_iterations:.2f}, unconverged {summary.unconverged}")
+        _print_compensability(options, s["compensability"])
         print(f"  time            {summary.seconds:.3f} s")
         for line, reason in summary.passthrough[:10]:
             print(f"  uncompensated   line {line}: {reason}")
     return 0
+
+
+def _print_compensability(options: EphemeralOptions, judged: dict | None) -> None:
+    """The summary's compensability lines (Fig. 5-12/5-13, Table 5-4)."""
+    print(f"  mode            {describe(options.compensation)}")
+    if judged is None:
+        return
+    norm = judged["correction_1_norm"]
+    print(f"  correction      1-norm linear  sum {norm['linear_mm']['sum']:.6g} mm, max "
+          f"{norm['linear_mm']['max']:.6g} mm per point")
+    print(f"                  1-norm rotary  sum {norm['rotary_mrad']['sum']:.6g} mrad, max "
+          f"{norm['rotary_mrad']['max']:.6g} mrad per point")
+    for label, key in (("relevant", "relevant_residual"), ("irrelevant", "irrelevant_residual")):
+        r = judged[key]
+        print(f"  {label:<15} max |component| before {r['before']['length']:.4g} µm, "
+              f"{r['before']['angle']:.4g} µrad; after {r['after']['length']:.4g} µm, "
+              f"{r['after']['angle']:.4g} µrad")
+    flags = judged["flags"]
+    print(f"  points          {flags['compensable']} compensable, {flags['uncompensable']} "
+          f"uncompensable, {flags['incommensurate']} incommensurate"
+          f" (max damping λ {judged['max_lambda']:.3g})")
+    for flag, lines in judged["flagged_lines"].items():
+        if lines:
+            more = " ..." if flags[flag] > len(lines) else ""
+            print(f"  {flag:<15} lines {', '.join(map(str, lines))}{more}")
 
 
 def _verdict(args: argparse.Namespace, result: VerificationResult) -> dict:
@@ -332,7 +375,8 @@ def run_verify(args: argparse.Namespace) -> int:
     original = check_program_file(args.original, "--original")
     compensated = check_program_file(args.compensated, "--compensated")
     try:
-        result = verify_program(machines, original, compensated, _options(args))
+        result = verify_program(machines, original, compensated, _options(
+            args, compensation=RegularCompensation(relevance_of(args))))
     except ProgramMismatchError as error:
         if args.json:
             json.dump({"passed": False, "mismatch": error_document(error)}, sys.stdout,

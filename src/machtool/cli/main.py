@@ -74,7 +74,7 @@ def interrupts_raised() -> Iterator[None]:
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser with every subcommand."""
-    from machtool.cli import compensate, kinematics
+    from machtool.cli import compensability, compensate, kinematics
 
     parser = argparse.ArgumentParser(
         prog="machtool",
@@ -83,6 +83,7 @@ def build_parser() -> argparse.ArgumentParser:
     subparsers = parser.add_subparsers(dest="command", required=True)
     kinematics.register(subparsers)
     compensate.register(subparsers)
+    compensability.register(subparsers)
     return parser
 
 

@@ -107,8 +107,13 @@ class OptimisedCompensation:
             raise InvalidOptionError("characteristic_length", length, "a finite length > 0 [m]")
 
     def compensate(self, machine: Machine, targets: np.ndarray, *,
-                   dcl: DesiredCutterLocations | None = None) -> CompensationResult:
+                   dcl: DesiredCutterLocations | None = None,
+                   previous: tuple[np.ndarray, np.ndarray] | None = None
+                   ) -> CompensationResult:
         """Corrected commands of ``targets`` [m, rad], (N, n_axes), in their order.
+
+        ``previous``: the programmed and the corrected command of the point before the first
+        one [m, rad] (the end of the previous chunk of a program), for ``no_reversal``.
 
         Raises:
             InvalidOptionError: A bound names an axis the machine lacks.
@@ -121,7 +126,7 @@ class OptimisedCompensation:
         lower, upper = self._box(machine)
         points = self._unconstrained(machine, Q0, dcl)
         if self.no_reversal or np.any(np.isfinite(upper)):
-            self._constrain(machine, points, lower, upper)
+            self._constrain(machine, points, lower, upper, previous)
         return points.result()
 
     def _box(self, machine: Machine) -> tuple[np.ndarray, np.ndarray]:
@@ -198,29 +203,35 @@ class OptimisedCompensation:
         weights[:, :k] = np.where(null[:, :k] > 0, 1.0, lam)
         return weights[:, :, None] * Vt, lam.max(axis=1) if k else np.zeros(N)
 
-    def _limits(self, points: _Points, lower: np.ndarray, upper: np.ndarray, start: int
+    def _limits(self, points: _Points, lower: np.ndarray, upper: np.ndarray, start: int,
+                previous: tuple[np.ndarray, np.ndarray] | None
                 ) -> tuple[np.ndarray, np.ndarray]:
         """Bounds of the corrections of points ``start:`` [m, rad], with no-reversal from the
-        corrected position of each point's predecessor."""
+        corrected position of each point's predecessor (``previous`` for the first point)."""
+        lo = np.broadcast_to(lower, points.Q0[start:].shape).copy()
+        hi = np.broadcast_to(upper, points.Q0[start:].shape).copy()
+        if not self.no_reversal:
+            return lo, hi
         Q0, Q = points.Q0, points.Q
-        lo = np.broadcast_to(lower, Q0[start:].shape).copy()
-        hi = np.broadcast_to(upper, Q0[start:].shape).copy()
-        if self.no_reversal:
-            first = max(start, 1)
-            direction = np.sign(Q0[first:] - Q0[first - 1:-1])
-            allowed = Q[first - 1:-1] - Q0[first:]  # correction that stops at the predecessor
-            k = first - start
-            lo[k:] = np.where(direction > 0, np.maximum(lo[k:], allowed), lo[k:])
-            hi[k:] = np.where(direction < 0, np.minimum(hi[k:], allowed), hi[k:])
+        if previous is not None:  # the predecessors, the one before the first included
+            Q0 = np.vstack([np.asarray(previous[0])[None], Q0])
+            Q = np.vstack([np.asarray(previous[1])[None], Q])
+        shift = 0 if previous is None else 1
+        first = max(start + shift, 1)
+        direction = np.sign(Q0[first:] - Q0[first - 1:-1])
+        allowed = Q[first - 1:-1] - Q0[first:]  # the correction that stops at the predecessor
+        k = first - start - shift
+        lo[k:] = np.where(direction > 0, np.maximum(lo[k:], allowed), lo[k:])
+        hi[k:] = np.where(direction < 0, np.minimum(hi[k:], allowed), hi[k:])
         return lo, hi
 
     def _constrain(self, machine: Machine, points: _Points, lower: np.ndarray,
-                   upper: np.ndarray) -> None:
+                   upper: np.ndarray, previous: tuple[np.ndarray, np.ndarray] | None) -> None:
         """Re-solve, in order, the points whose closed-form answer breaks a limit."""
         start = 0
         N = len(points.Q0)
         while start < N:
-            lo, hi = self._limits(points, lower, upper, start)
+            lo, hi = self._limits(points, lower, upper, start, previous)
             correction = points.Q[start:] - points.Q0[start:]
             broken = np.flatnonzero(np.any((correction < lo) | (correction > hi), axis=1))
             if broken.size == 0:

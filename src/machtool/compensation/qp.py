@@ -33,8 +33,12 @@ from machtool.exceptions import InvalidOptionError
 NULL_RTOL = 1e-12
 #: OSQP settings: the problem is in µm and µrad, corrections ~100: polish gives the active
 #: set's exact solution.
-OSQP_SETTINGS = {"eps_abs": 1e-13, "eps_rel": 1e-13, "polishing": True, "max_iter": 200_000,
-                 "verbose": False}
+OSQP_SETTINGS = {"polishing": True, "max_iter": 10_000, "verbose": False}
+#: OSQP's tolerances, tried in turn until it reports a solution: the tightest gives the closed
+#: form's answer to 1e-8 µm where no bound is active (no active set to polish); some problems
+#: end "solved inaccurate" there (seen in the benchmark, one point in 20,000) and are solved
+#: at the next (after at most 10,000 iterations: a solved problem takes 250-330).
+OSQP_TOLERANCES = (1e-13, 1e-10, 1e-7)
 
 
 def _augmented(A: np.ndarray, L: np.ndarray) -> np.ndarray:
@@ -106,7 +110,7 @@ def solve(problem: qpsolvers.Problem, solver: str = "osqp") -> qpsolvers.Solutio
     Args:
         problem: The QP.
         solver: A backend in ``qpsolvers.available_solvers``; OSQP gets
-            :data:`OSQP_SETTINGS`.
+            :data:`OSQP_SETTINGS` and the first of :data:`OSQP_TOLERANCES` it solves at.
 
     Raises:
         InvalidOptionError: The backend is not installed.
@@ -121,10 +125,18 @@ def solve(problem: qpsolvers.Problem, solver: str = "osqp") -> qpsolvers.Solutio
         problem = qpsolvers.Problem(
             sparse.csc_matrix(problem.P), problem.q,
             G=None if problem.G is None else sparse.csc_matrix(problem.G), h=problem.h)
+    tolerances = OSQP_TOLERANCES if solver == "osqp" else (None,)
     with _stdout_to_stderr(), warnings.catch_warnings():
-        # OSQP 1.1 announces a future default (raise_error) qpsolvers does not set.
+        # OSQP 1.1 announces a future default (raise_error) qpsolvers does not set, and
+        # warns of each inaccurate attempt, which the next tolerance replaces.
         warnings.filterwarnings("ignore", category=PendingDeprecationWarning)
-        return qpsolvers.solve_problem(problem, solver=solver, **settings)
+        warnings.filterwarnings("ignore", message="OSQP exited with status")
+        for tolerance in tolerances:
+            extra = {} if tolerance is None else {"eps_abs": tolerance, "eps_rel": tolerance}
+            solution = qpsolvers.solve_problem(problem, solver=solver, **settings, **extra)
+            if solution.found:
+                break
+    return solution
 
 
 @contextlib.contextmanager

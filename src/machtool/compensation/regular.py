@@ -250,15 +250,19 @@ class RegularCompensation:
     mode: ClassVar[str] = "regular"
 
     def compensate(self, machine: Machine, targets: np.ndarray, *,
-                   dcl: DesiredCutterLocations | None = None) -> CompensationResult:
-        """Corrected commands of ``targets`` [m, rad], (N, n_axes) (see :func:`compensate`)."""
+                   dcl: DesiredCutterLocations | None = None,
+                   previous: tuple[np.ndarray, np.ndarray] | None = None
+                   ) -> CompensationResult:
+        """Corrected commands of ``targets`` [m, rad], (N, n_axes) (see :func:`compensate`);
+        each point on its own (``previous`` is not needed)."""
         return compensate(machine, targets, tolerance_length=self.tolerance_length,
                           tolerance_angle=self.tolerance_angle,
                           max_iterations=self.max_iterations, dcl=dcl)
 
 
 def split_residual(machine: Machine, Q: np.ndarray, twist: np.ndarray,
-                   targets: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+                   targets: np.ndarray | None = None, *, projection: np.ndarray | None = None,
+                   threshold: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
     """Split a residual twist into its compensable and uncompensable parts.
 
     The axes can produce (to first order) the twists in the range of ``J(q)``; the part of the
@@ -269,15 +273,31 @@ def split_residual(machine: Machine, Q: np.ndarray, twist: np.ndarray,
     Args:
         machine: The actual machine.
         Q: Axis commands at which the residual was evaluated [m, rad], (N, n_axes).
-        twist: Residual twists [m, rad], (N, 6).
+        twist: Residual twists [m, rad], (N, 6) (with ``projection``: already projected).
         targets: The DCL commands of the residual (default ``Q``).
+        projection: ``Fᵀ F H`` per point, (N, 6, 6), to split the relevant components only
+            (:meth:`~machtool.compensation.relevance.Relevance.selectors`): the range is then
+            that of ``Fᵀ F H J``.
+        threshold: Singular values of the (projected) Jacobian below this also span
+            uncompensable directions (the optimised compensation's damping threshold: what it
+            leaves there is not chased); 0 for the exact left null space only.
 
     Returns:
         ``(compensable, uncompensable)`` twists [m, rad], (N, 6) each, summing to ``twist``.
     """
     _, J = machine.twists_and_jacobians(Q, targets)
-    U, _, _ = np.linalg.svd(J, full_matrices=True)
-    left_null = U[:, :, J.shape[2]:]  # (N, 6, 6 - n)
-    coefficients = np.einsum("nik,ni->nk", left_null, twist)
-    uncompensable = np.einsum("nik,nk->ni", left_null, coefficients)
-    return twist - uncompensable, uncompensable
+    if projection is None and threshold == 0.0:
+        U, _, _ = np.linalg.svd(J, full_matrices=True)
+        left_null = U[:, :, J.shape[2]:]  # (N, 6, 6 - n)
+        coefficients = np.einsum("nik,ni->nk", left_null, twist)
+        uncompensable = np.einsum("nik,nk->ni", left_null, coefficients)
+        return twist - uncompensable, uncompensable
+    if projection is not None:
+        J = projection @ J
+    U, s, _ = np.linalg.svd(J, full_matrices=True)
+    limit = threshold if threshold > 0.0 else 1e-12 * s[:, :1]  # exact: numerical rank
+    strong = np.zeros((len(J), 6), dtype=bool)
+    strong[:, :s.shape[1]] = s > limit
+    coefficients = np.einsum("nik,ni->nk", U, twist) * strong
+    compensable = np.einsum("nik,nk->ni", U, coefficients)
+    return compensable, twist - compensable

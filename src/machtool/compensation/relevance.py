@@ -243,6 +243,19 @@ class Relevance:
         return projections(self.frame, dcl)
 
 
+    @property
+    def is_everything(self) -> bool:
+        """Every component relevant, in the tool frame (the regular compensation's view)."""
+        return self.components == TWIST_NAMES and isinstance(self.frame, ToolFrame)
+
+    def selectors(self, dcl: DesiredCutterLocations) -> np.ndarray:
+        """``Fᵀ F H`` per point, (N, 6, 6): a twist's relevant components in the feature frame,
+        at their places among the six, the others zero."""
+        H = np.array(self.projections(dcl))
+        H[:, [i for i in range(6) if i not in set(self.indices.tolist())], :] = 0.0
+        return H
+
+
 def feature_twists(H: np.ndarray, twists: np.ndarray) -> np.ndarray:
     """``H τ``: twists in the feature frame, (N, 6), same units as ``twists`` (Eq. 5-7)."""
     return np.einsum("nij,nj->ni", H, twists)

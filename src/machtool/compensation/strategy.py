@@ -30,6 +30,9 @@ class CompensationStrategy(Protocol):
     mode: ClassVar[str]
 
     def compensate(self, machine: Machine, targets: np.ndarray, *,
-                   dcl: DesiredCutterLocations | None = None) -> CompensationResult:
-        """Corrected commands of ``targets`` [m, rad], (N, n_axes), in program order."""
+                   dcl: DesiredCutterLocations | None = None,
+                   previous: tuple[np.ndarray, np.ndarray] | None = None
+                   ) -> CompensationResult:
+        """Corrected commands of ``targets`` [m, rad], (N, n_axes), in program order;
+        ``previous`` is the programmed and corrected command of the point before them."""
         ...

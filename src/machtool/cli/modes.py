@@ -1,0 +1,213 @@
+"""Options that choose the compensation strategy: ``--mode``, ``--process``, ``--relevant``,
+``--cone-axis``, ``--damping``, ``--bound``, ``--no-reversal``, ``--solver``, ``--ratio-band``
+(shared by ``compensate`` and ``compensability``)."""
+
+from __future__ import annotations
+
+import argparse
+import math
+from collections.abc import Callable
+
+import numpy as np
+import qpsolvers
+
+from machtool.compensation import (
+    Criteria,
+    Damping,
+    OptimisedCompensation,
+    Process,
+    RegularCompensation,
+    Relevance,
+    parse_components,
+    parse_damping,
+)
+from machtool.compensation.strategy import CompensationStrategy
+from machtool.exceptions import InvalidOptionError, MachtoolError
+from machtool.machine import MachineDescription
+from machtool.units import DEG_PER_RAD, MM_PER_M
+
+#: Values of ``--damping`` when it is not given, per command.
+AUTO, OFF = "auto", "off"
+
+
+def _typed(parse: Callable[[str], object]) -> Callable[[str], object]:
+    """An argparse ``type=`` from a parser raising InvalidOptionError."""
+
+    def convert(text: str) -> object:
+        try:
+            return parse(text)
+        except InvalidOptionError as error:
+            raise argparse.ArgumentTypeError(f"{text!r} is not valid (valid: {error.valid})"
+                                             ) from None
+
+    convert.__name__ = getattr(parse, "__name__", "value")
+    return convert
+
+
+def _cone_axis(text: str) -> tuple[float, float, float]:
+    parts = text.replace(",", " ").split()
+    try:
+        values = tuple(float(p) for p in parts)
+    except ValueError:
+        values = ()
+    if len(values) != 3 or not all(math.isfinite(v) for v in values) or not any(values):
+        raise InvalidOptionError("--cone-axis", text, "three finite numbers \"I J K\", not "
+                                 "all zero: the cone axis in the workpiece frame")
+    return values  # type: ignore[return-value]
+
+
+def _bounds(text: str) -> dict[str, float]:
+    """``X=0.05,B=0.01`` → {"X": 0.05, "B": 0.01} (mm, deg; converted per axis later)."""
+    valid = "AXIS=VALUE pairs, comma-separated, e.g. X=0.05,B=0.01 (mm, deg), each > 0, once"
+    bounds: dict[str, float] = {}
+    for item in text.split(","):
+        name, sep, value = item.partition("=")
+        name = name.strip().upper()
+        try:
+            number = float(value)
+        except ValueError:
+            number = math.nan
+        if not sep or not name or name in bounds or not math.isfinite(number) or number <= 0:
+            raise InvalidOptionError("--bound", text, valid)
+        bounds[name] = number
+    return bounds
+
+
+def _ratio_band(text: str) -> tuple[float, float]:
+    low, sep, high = text.partition(":")
+    try:
+        band = (float(low), float(high))
+    except ValueError:
+        band = (math.nan, math.nan)
+    if not sep or not (math.isfinite(band[0]) and band[0] >= 0 and band[1] > band[0]):
+        raise InvalidOptionError("--ratio-band", text, "LOW:HIGH with 0 <= LOW < HIGH "
+                                 "(HIGH may be inf), e.g. 0:25")
+    return band
+
+
+def add_mode_arguments(parser: argparse.ArgumentParser, *, damping_default: str) -> None:
+    """The strategy options; ``damping_default`` is ``auto`` (compensate) or ``off``."""
+    parser.add_argument("--mode", choices=("regular", "optimised"), default="regular",
+                        help="regular: every component, least squares (default, ch. 3); "
+                             "optimised: the relevant components only, damped near "
+                             "singularities, optionally bounded (ch. 5)")
+    parser.add_argument("--process", choices=[p.value for p in Process], default=None,
+                        help="machining process of Table 5-1: its relevant components "
+                             "(face: EZV EAV EBV; drill: EXV..EBV; ball-slot: EYV EZV EAV EBV; "
+                             "flank-cone: EZV EBV ECV in the cone's frame; all: six). "
+                             "Regular mode: only what is judged")
+    parser.add_argument("--relevant", type=_typed(parse_components), metavar="NAMES",
+                        help="relevant components instead of the process's, e.g. EZV,EAV,EBV")
+    parser.add_argument("--cone-axis", type=_typed(_cone_axis), metavar='"I J K"',
+                        help="cone axis in the workpiece frame (flank-cone's feature frame, "
+                             "Eq. 5-21..5-25)")
+    parser.add_argument("--damping", type=_typed(parse_damping), default=None,
+                        metavar="off|auto|SIGMA",
+                        help="damping near singularities: off, auto (threshold 0.01 on the "
+                             "smallest singular value of W F H J), or a threshold SIGMA > 0 "
+                             f"(default: {damping_default}; optimised mode)")
+    parser.add_argument("--bound", type=_typed(_bounds), metavar="AXIS=VALUE,...",
+                        help="largest |correction| per axis, e.g. X=0.05,B=0.01 (mm, deg; "
+                             "optimised mode)")
+    parser.add_argument("--no-reversal", action="store_true",
+                        help="a correction never reverses an axis' programmed direction of "
+                             "motion between consecutive points (optimised mode, §5.7.4)")
+    parser.add_argument("--solver", choices=list(qpsolvers.available_solvers), default="osqp",
+                        help="qpsolvers backend where a bound or --no-reversal binds "
+                             "(default osqp)")
+    parser.add_argument("--ratio-band", type=_typed(_ratio_band), default=(0.0, 25.0),
+                        metavar="LOW:HIGH",
+                        help="compensability ratios outside this band flag a point "
+                             "incommensurate (default 0:25)")
+    parser.set_defaults(damping_default=damping_default)
+
+
+def add_relevance_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--process``, ``--relevant``, ``--cone-axis`` alone (``verify``: what is judged)."""
+    parser.add_argument("--process", choices=[p.value for p in Process], default=None,
+                        help="judge the relevant components of this process only (Table 5-1; "
+                             "as compensated with --mode optimised --process)")
+    parser.add_argument("--relevant", type=_typed(parse_components), metavar="NAMES",
+                        help="judge these components only, e.g. EZV,EAV,EBV")
+    parser.add_argument("--cone-axis", type=_typed(_cone_axis), metavar='"I J K"',
+                        help="cone axis in the workpiece frame, for --process flank-cone")
+
+
+def relevance_of(args: argparse.Namespace) -> Relevance:
+    """The relevance the options choose (default: all six components, tool frame).
+
+    Raises:
+        InvalidOptionError: ``--cone-axis`` without ``--process flank-cone``, or the reverse.
+    """
+    return _relevance(args)
+
+
+def _relevance(args: argparse.Namespace) -> Relevance:
+    process = args.process
+    if process is None:
+        process = Process.FLANK_CONE.value if args.cone_axis is not None else Process.ALL.value
+    if args.cone_axis is not None and process != Process.FLANK_CONE.value:
+        raise InvalidOptionError("--cone-axis", args.cone_axis,
+                                 "only with --process flank-cone")
+    return Relevance.of(process, cone_axis=args.cone_axis, components=args.relevant)
+
+
+def _si_bounds(bounds: dict[str, float], description: MachineDescription) -> dict[str, float]:
+    names = description.axis_names
+    si = {}
+    for name, value in bounds.items():
+        if name not in names:
+            raise InvalidOptionError(f"--bound {name}", value,
+                                     "axes of the machine: " + ", ".join(names))
+        rotary = description.axes[names.index(name)].rotary
+        si[name] = value / (DEG_PER_RAD if rotary else MM_PER_M)
+    return si
+
+
+def strategy_of(args: argparse.Namespace, description: MachineDescription
+                ) -> CompensationStrategy:
+    """The strategy the options choose.
+
+    Raises:
+        MachtoolError: An optimised-mode option given with ``--mode regular``, or an invalid
+            combination (naming the option).
+    """
+    relevance = _relevance(args)
+    if args.mode == "regular":
+        for option, given in (("--damping", args.damping is not None),
+                              ("--bound", args.bound is not None),
+                              ("--no-reversal", args.no_reversal),
+                              ("--solver", args.solver != "osqp")):
+            if given:
+                raise MachtoolError(f"{option} needs --mode optimised (the regular "
+                                    "compensation is neither damped nor bounded)")
+        return RegularCompensation(relevance)
+    damping = args.damping if args.damping is not None else (
+        Damping() if args.damping_default == AUTO else None)
+    return OptimisedCompensation(
+        relevance, damping=damping,
+        bounds=_si_bounds(args.bound or {}, description), no_reversal=args.no_reversal,
+        solver=args.solver)
+
+
+def criteria_of(args: argparse.Namespace) -> Criteria:
+    """The flagging criteria the options choose."""
+    return Criteria(ratio_band=tuple(args.ratio_band))
+
+
+def describe(strategy: CompensationStrategy) -> str:
+    """One line naming the strategy, for the summary."""
+    relevance = strategy.relevance
+    text = f"{strategy.mode}, relevant {' '.join(relevance.components)}"
+    if not isinstance(strategy, OptimisedCompensation):
+        return text
+    frame = relevance.frame
+    if hasattr(frame, "axis"):
+        text += f" (cone axis {' '.join(f'{v:.6g}' for v in np.asarray(frame.axis))})"
+    damping = strategy.damping
+    text += ", damping " + ("off" if damping is None else f"threshold {damping.threshold:g}")
+    if strategy.bounds:
+        text += ", bounds " + ",".join(f"{k}" for k in strategy.bounds)
+    if strategy.no_reversal:
+        text += ", no reversal"
+    return text
