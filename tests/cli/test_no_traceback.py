@@ -193,3 +193,42 @@ def test_random_axis_words(command: str, words: str) -> None:
     argv = [command, "hu40t"] + (["--at", words] if command != "urdf" else
                                  ["--xacro-arg", f"tool_length={words}"])
     _run(argv)
+
+
+OPTIMISED = {"--damping": "{}", "--bound": "X={}", "--ratio-band": "0:{}",
+             "--cone-axis": "0 {} 1", "--relevant": "EZV,{}"}
+
+
+@SETTINGS
+@given(option=st.sampled_from(sorted(OPTIMISED)), value=numbers)
+def test_random_optimised_option_values(option: str, value: str) -> None:
+    """The options of the optimised mode (issue 9): NaN, infinite or negative values are
+    refused, nothing else ends in a traceback."""
+    with _folder() as folder:
+        program = folder / "part.nc"
+        program.write_bytes(PROGRAM)
+        process = ["--process", "flank-cone"] if option == "--cone-axis" else []
+        argv = ["compensate", "hu40t", "--gcode", str(program), "-o", str(folder / "out.nc"),
+                "--quiet", "--mode", "optimised", *process, option,
+                OPTIMISED[option].format(value)]
+        code = _run(argv)
+        _check_outputs(folder, {"part.nc"}, {"out.nc"}, code)
+        try:
+            number = float(value)
+        except ValueError:
+            number = math.nan
+        if option in ("--damping", "--bound") and not (math.isfinite(number) and number > 0):
+            assert code == 2, f"{option} {value} accepted"
+        if code == 0:
+            assert b"nan" not in (folder / "out.nc").read_bytes().lower()
+
+
+@SETTINGS
+@given(sweep=st.one_of(st.text(max_size=30), st.tuples(numbers, numbers, numbers).map(
+    lambda t: f"B={t[0]}:{t[1]}:{t[2]}")))
+def test_random_compensability_sweeps(sweep: str) -> None:
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):
+        code = _run(["compensability", "hu40t", "--at", "X100 Y200 Z300 C30", "--sweep", sweep,
+                     "--json"])
+    assert code in (0, 2)
