@@ -3,10 +3,53 @@
 The method is M. Givi's (Polytechnique Montréal, 2015): ISO 230-1 geometric errors injected into a
 URDF machine model, kinematics by Pinocchio, the volumetric error twist at every G-code block,
 and a compensated ("ephemeral") G-code.
+
+``import machtool as mt`` gives the names a researcher types (README "Python"); they are
+imported when first used, so that ``import machtool`` itself loads nothing heavy::
+
+    machine = mt.load_machine("hu40t")            # with its default errors
+    tau = machine.twists(mt.axes(machine, "X60 Y-15 Z20 B90 C0"))
 """
+
+from __future__ import annotations
+
+import importlib
+from typing import Any
 
 from machtool.exceptions import MachtoolError
 
 __version__ = "0.1.0"
 
-__all__ = ["MachtoolError", "__version__"]
+#: Public name → module that defines it.
+_EXPORTS = {
+    # machines, errors, kinematics
+    "Machine": "machtool.machine", "ErrorSet": "machtool.errors.errorset",
+    "load_machine": "machtool.api", "load_errors": "machtool.api", "axes": "machtool.api",
+    "errors_for": "machtool.api", "TWIST_NAMES": "machtool.volumetric",
+    # programs
+    "compensate": "machtool.api", "verify": "machtool.api",
+    "MachineSet": "machtool.ephemeral", "EphemeralOptions": "machtool.ephemeral",
+    # compensation strategies and their analyses
+    "RegularCompensation": "machtool.compensation",
+    "OptimisedCompensation": "machtool.compensation", "Relevance": "machtool.compensation",
+    "Process": "machtool.compensation", "Damping": "machtool.compensation",
+    "Criteria": "machtool.compensation", "Flag": "machtool.compensation",
+    "ConeFrustumFrame": "machtool.compensation", "FixedFrame": "machtool.compensation",
+    "assess": "machtool.compensation", "split_residual": "machtool.compensation",
+}
+
+__all__ = ["MachtoolError", "__version__", *sorted(_EXPORTS)]
+
+
+def __getattr__(name: str) -> Any:
+    """Import a public name on first use (PEP 562)."""
+    module = _EXPORTS.get(name)
+    if module is None:
+        raise AttributeError(f"module 'machtool' has no attribute {name!r}")
+    value = getattr(importlib.import_module(module), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_EXPORTS))

@@ -17,16 +17,11 @@ from typing import Any, NoReturn
 import numpy as np
 
 from machtool.errors.errorset import ErrorSet, InvalidErrorSetError
-from machtool.errors.io import load_error_file
 from machtool.exceptions import (
-    AxisValueError,
-    ErrorFileError,
-    GcodeError,
-    MachineDescriptionError,
     MachtoolError,
     ProgramFileError,
 )
-from machtool.gcode import lex_line
+from machtool.gcode.words import read_axis_words
 from machtool.machine import Machine, MachineDescription, load_machine_description
 from machtool.units import DEG_PER_RAD, MM_PER_M, UM_PER_M, URAD_PER_RAD
 from machtool.volumetric import TWIST_NAMES
@@ -167,36 +162,13 @@ def load_errors(args: argparse.Namespace, description: MachineDescription) -> Er
         MachineMismatchError: See above.
         InvalidErrorSetError: For an implausibly large error motion.
     """
+    from machtool.api import DEFAULT, errors_for
+
     option = args.errors
-    allow_large = bool(getattr(args, "allow_large_errors", False))
-    if errors_disabled(option):
-        return ErrorSet.zero()
-    if option is not None:
-        errors = load_error_file(option, allow_large=allow_large)
-    else:
-        default = description.default_errors
-        if default is None:
-            raise MachineDescriptionError(
-                description.file, "names no default error file (default_errors)",
-                "--errors FILE, or --errors none for the error-free machine")
-        if not default.is_file():
-            raise MachineDescriptionError(
-                description.file, f"its default error file {str(default)!r} (default_errors, "
-                "relative to the machine file) " + ("is not a file" if default.exists()
-                                                    else "does not exist"),
-                "the error file at that path, or --errors FILE, or --errors none for the "
-                "error-free machine")
-        errors = load_error_file(default, allow_large=allow_large)
-    errors.check_machine(description.names, description.file,
-                         allow_mismatch=bool(getattr(args, "allow_machine_mismatch", False)))
-    if not allow_large:
-        try:
-            errors.check_magnitudes({a.name: (a.lower, a.upper) for a in description.axes})
-        except InvalidErrorSetError as error:  # an error motion, over the machine's travel
-            raise ErrorFileError(errors.source or "<errors>", error.entry,
-                                 f"{error.reason} (over the travel of {description.file})",
-                                 error.valid) from None
-    return errors
+    return errors_for(description, DEFAULT if option is None else None
+                      if errors_disabled(option) else Path(option),
+                      allow_large=bool(getattr(args, "allow_large_errors", False)),
+                      allow_mismatch=bool(getattr(args, "allow_machine_mismatch", False)))
 
 
 def check_program_file(path: str | os.PathLike[str], option: str) -> Path:
@@ -234,47 +206,6 @@ def check_program_file(path: str | os.PathLike[str], option: str) -> Path:
 
 # --------------------------------------------------------------------------------------------
 # Axis words
-
-
-def read_axis_words(text: str, axis_names: Sequence[str]) -> np.ndarray:
-    """Axis values as written, e.g. ``"X60 Y-15 Z20 B90 C0"``, read by the G-code lexer.
-
-    Args:
-        text: Words in mm and degrees; omitted axes are 0.
-        axis_names: The machine's axis letters.
-
-    Returns:
-        The values [mm, deg] in machine order, each the number as written (``C30`` is 30.0).
-
-    Raises:
-        AxisValueError: For text that is not axis words of this machine.
-    """
-    try:
-        lexed = lex_line(text.strip())
-    except GcodeError as error:
-        raise AxisValueError(text, f"{error.reason}; expected words like 'X60 B90' for axes "
-                             f"{' '.join(axis_names)}") from error
-    values = np.zeros(len(axis_names))
-    seen: set[str] = set()
-    letters, numbers = list(lexed.letters), list(lexed.numbers)
-    for index, (letter, digits) in enumerate(zip(letters, numbers, strict=True)):
-        if letter not in axis_names:
-            hint = ""
-            if letter == "E" and index > 0:
-                hint = (f"; {letters[index - 1]}{numbers[index - 1]}{letter}{digits} is "
-                        "exponent notation, which G-code does not have: write the number out")
-            raise AxisValueError(text, f"no axis {letter} (axes: {' '.join(axis_names)}){hint}")
-        if letter in seen:
-            raise AxisValueError(text, f"axis {letter} given twice")
-        try:
-            value = float(digits.replace(" ", ""))
-        except ValueError:
-            raise AxisValueError(text, f"{letter}{digits} is not a number") from None
-        if not math.isfinite(value):
-            raise AxisValueError(text, f"{letter} is not finite")
-        seen.add(letter)
-        values[list(axis_names).index(letter)] = value
-    return values
 
 
 def program_to_si(values: np.ndarray, rotary: Sequence[bool]) -> np.ndarray:
