@@ -23,6 +23,7 @@ import pytest
 from machtool.errors.errorset import ErrorSet
 from machtool.errors.io import load_error_file
 from machtool.machine import Machine
+from machtool.validation import THESIS_PATTERNS, PlacedPattern, mismatch_sensitivity
 
 UM = 1e-6
 DEG = np.pi / 180.0
@@ -140,24 +141,17 @@ def test_no_mismatch_sensitivity_to_eb0z(hu40t, machines_dir, errors_file) -> No
         np.testing.assert_allclose(d1, [q1[2] - L, 0, 0, 0, 1, 0], atol=atol)
 
 
-#: Table 4-1 of the thesis: (first half (b, c), second half (b, c)) [deg] of patterns 1–7.
-PATTERNS = {1: ((-90, -45), (90, 135)), 2: ((-45, -45), (45, 135)), 3: ((-90, 0), (90, 180)),
-            4: ((-45, 0), (45, 180)), 5: ((-90, -90), (90, 90)), 6: ((-90, 0), (-90, 180)),
-            7: ((-90, 0), (90, 0))}
+#: Table 4-1 of the thesis, from machtool.validation: pattern number → pattern.
+PATTERNS = THESIS_PATTERNS
 MINIMAL = ["EA0B", "EC0B", "EX0C", "EA0C", "EB0C", "EB0Z", "EA0Y", "EC0Y"]
 
 
 def _delta_jacobian(machine: Machine, w: np.ndarray, pattern: int) -> np.ndarray:
     """ΔJ = J_E1 − J_E2 (SPEC §7: first half minus second) at workpiece point w [m], in the
     thesis's units: mm/rad for the angular errors, mm/mm for EX0C (translation rows), rad/rad and
-    rad/mm for the rotation rows."""
-    (b1, c1), (b2, c2) = PATTERNS[pattern]
-    q1 = machine.inverse_kinematics(w, np.array([b1, c1]) * DEG)
-    q2 = machine.inverse_kinematics(w, np.array([b2, c2]) * DEG)
-    delta = machine.sensitivity(q1, MINIMAL) - machine.sensitivity(q2, MINIMAL)
-    length = np.array(MINIMAL) == "EX0C"
-    rows = np.where(length, 1.0, 1e3)  # m/m → mm/mm, m/rad → mm/rad
-    return np.vstack((delta[:3] * rows, delta[3:] * np.where(length, 1e-3, 1.0)))
+    rad/mm for the rotation rows (:func:`machtool.validation.mismatch_sensitivity`)."""
+    placed = PlacedPattern(PATTERNS[pattern], tuple(w), machine.description.tool_length)
+    return mismatch_sensitivity(machine, placed, MINIMAL).in_thesis_units()
 
 
 @pytest.mark.parametrize("pattern", PATTERNS)

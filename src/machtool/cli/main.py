@@ -74,7 +74,7 @@ def interrupts_raised() -> Iterator[None]:
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser with every subcommand."""
-    from machtool.cli import compensability, compensate, kinematics
+    from machtool.cli import compensability, compensate, kinematics, validation, viz
 
     parser = argparse.ArgumentParser(
         prog="machtool",
@@ -84,6 +84,8 @@ def build_parser() -> argparse.ArgumentParser:
     kinematics.register(subparsers)
     compensate.register(subparsers)
     compensability.register(subparsers)
+    viz.register(subparsers)
+    validation.register(subparsers)
     return parser
 
 

@@ -1,0 +1,365 @@
+"""The G-code of the validation part and its probing plan (Givi 2015 §4.5, §4.7, Fig. 4-4, 4-9).
+
+For every placed pattern three parallel slots are cut (Fig. 4-4): a reference slot R (both halves
+with the first indexation), an uncompensated slot U (first half with the first indexation,
+second half with the second) and a compensated slot C (as U, compensated). The slots lie along
+the pattern's slot direction; U is centred on the pattern's point, R and C beside it along the
+side wall's normal. Each half is cut from its end of the slot towards the meeting point (the
+halves are cut in opposite feed directions, §4.8), with a rapid retract along the tool axis to
+a safe height before every indexation, a rapid approach to a clearance above the surface and a
+feed plunge, and a feed retract back to the clearance.
+
+Geometry in the workpiece frame W (SPEC §2): ``ĵ`` the slot direction and ``k̂`` the tool axis
+(pointing out of the material, into the spindle) of the first half, ``î = ĵ × k̂`` the side wall's
+normal. The pattern's point is the tool tip at the slot bottom where the halves meet.
+
+Probing plan (Fig. 4-9): two points per half on the bottom (and, for end-mill slots, two on the
+side wall at ``+r î``, half the depth below the top), outside the area A of half-width
+``excluded`` around the meeting point, where the second half's cut overlaps the first. Every
+slot of a pattern is probed with the pattern's first indexation (one indexation, a few
+millimetres of linear motion, §4.7): the plan lists the machine X Y Z [mm] of the nominal contact
+points at that indexation, and the probed-points file gives the measured ones in the same
+coordinates (the mismatch of Eq. 4-8 is a difference of them along the surface's normal).
+
+The rapid retract before an indexation goes to a Z above a sphere about the W origin (on the
+rotary axes) holding every slot, plus ``safe_height``, so the table turns clear of the tool.
+This assumes, as for hu40t (SPEC §2), that the tool axis is the machine's +Z and that the W
+origin lies on the rotary axes; check the programs (``machtool verify``, a dry run) on other
+machines.
+
+Units: lengths [m] in the core, written in mm and degrees (G21).
+"""
+
+from __future__ import annotations
+
+import io
+import os
+import tempfile
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from machtool.atomic import AtomicFiles, check_outputs
+from machtool.ephemeral import EphemeralOptions, EphemeralSummary, MachineSet, compensate_program
+from machtool.exceptions import InvalidOptionError
+from machtool.machine import Machine
+from machtool.units import DEG_PER_RAD, MM_PER_M
+from machtool.validation.delta_jacobian import check_limits, machine_for
+from machtool.validation.patterns import PlacedPattern, Process
+
+#: Slots of one pattern (Fig. 4-4) and their offsets along î, in units of the slot spacing.
+SLOTS = (("R", -1.0), ("U", 0.0), ("C", 1.0))
+#: Columns of the probing plan (and of a probed-points file, whose first six they are).
+PLAN_COLUMNS = ("slot", "half", "point", "x", "y", "z", "nx", "ny", "nz", "b", "c")
+
+
+@dataclass(frozen=True)
+class SlotOptions:
+    """Geometry, feeds and probing of the test slots.
+
+    Attributes:
+        length: Length of a whole slot, both halves [m].
+        depth: Depth of cut [m] (§4.5: 0.8 mm finishing, 1 mm flank).
+        spacing: Distance between the centre lines of R, U and C [m].
+        tool_diameter: Cutter diameter [m] (§4.5: 9.525 mm); the side wall is at ``+r î``.
+        clearance: Approach and feed-retract distance above the surface along the tool axis [m].
+        safe_height: Rapid retract before an indexation, above the highest point [m].
+        feed: Cutting feed [mm/min].
+        excluded: Half-width of the area A around the meeting point not probed [m].
+        probe_pitch: Distance between the two probed points of a half [m].
+        stylus_radius: Probe stylus radius [m] (§4.7: 6 mm stylus); the probed points keep it
+            inside their half.
+    """
+
+    length: float = 0.030
+    depth: float = 0.0008
+    spacing: float = 0.015
+    tool_diameter: float = 0.009525
+    clearance: float = 0.005
+    safe_height: float = 0.050
+    feed: float = 500.0
+    excluded: float = 0.005
+    probe_pitch: float = 0.004
+    stylus_radius: float = 0.003
+
+    def __post_init__(self) -> None:
+        for name in ("length", "depth", "spacing", "tool_diameter", "clearance", "safe_height",
+                     "feed", "excluded", "probe_pitch", "stylus_radius"):
+            value = getattr(self, name)
+            if not isinstance(value, (int, float)) or not np.isfinite(value) or value <= 0:
+                raise InvalidOptionError(name, value, "a finite number > 0 (lengths [m], "
+                                         "feed [mm/min])")
+        farthest = self.excluded + self.probe_pitch + self.stylus_radius
+        if farthest > self.length / 2:
+            raise InvalidOptionError(
+                "length", self.length, f"at least 2 × (excluded + probe_pitch + stylus_radius) "
+                f"= {2 * farthest * MM_PER_M:g} mm, so the probed points fit in their half")
+        if self.spacing <= self.tool_diameter:
+            raise InvalidOptionError("spacing", self.spacing,
+                                     f"more than the tool diameter {self.tool_diameter} m")
+
+
+@dataclass(frozen=True)
+class Move:
+    """One block: axis values [m, rad] in machine order, rapid or feed, and a comment."""
+
+    axes: np.ndarray
+    rapid: bool
+    comment: str = ""
+
+
+@dataclass(frozen=True)
+class TestPart:
+    """The programs and probing plan of a validation part (before the C slots are compensated).
+
+    Attributes:
+        reference_and_uncompensated: G-code of the R and U slots.
+        compensated_source: G-code of the C slots, uncompensated (compensate it).
+        plan: Probing plan rows (:data:`PLAN_COLUMNS`; lengths in mm, angles in deg).
+        tool_table: H number → tool length [mm] of the programs.
+    """
+
+    reference_and_uncompensated: str
+    compensated_source: str
+    plan: tuple[tuple[object, ...], ...]
+    tool_table: dict[int, float] = field(default_factory=dict)
+
+
+def _frame(machine: Machine, placed: PlacedPattern) -> np.ndarray:
+    """Columns î, ĵ, k̂ of the feature frame in W (first half's tool frame), (3, 3)."""
+    q = machine.inverse_kinematics(np.asarray(placed.point), np.asarray(placed.pattern.first))
+    R_dcl = machine.desired_cutter_locations(q[None]).rotation[:, :, 0]
+    return R_dcl @ placed.pattern.feature_rotation().T
+
+
+def _half_moves(machine: Machine, placed: PlacedPattern, centre: np.ndarray, frame: np.ndarray,
+                half: int, rotary: Sequence[float], options: SlotOptions, label: str
+                ) -> list[Move]:
+    """Approach, plunge, cut towards the meeting point, retract: one half of one slot."""
+    j, k = frame[:, 1], frame[:, 2]
+    sign = -1.0 if half == 1 else 1.0
+    start = centre + sign * 0.5 * options.length * j
+    surface = options.depth + options.clearance
+    points = np.array([start + surface * k, start, centre, centre + surface * k])
+    Q = machine.inverse_kinematics(points, np.tile(np.asarray(rotary), (4, 1)))
+    for q in Q:
+        check_limits(machine, placed, half, q)
+    return [Move(Q[0], True, f"{label} HALF {half}: APPROACH"), Move(Q[1], False, "PLUNGE"),
+            Move(Q[2], False, "CUT TO THE MEETING POINT"), Move(Q[3], False, "RETRACT")]
+
+
+def _slot_moves(machine: Machine, placed: PlacedPattern, slot: str, offset: float,
+                options: SlotOptions) -> list[Move]:
+    frame = _frame(machine, placed)
+    centre = np.asarray(placed.point) + offset * options.spacing * frame[:, 0]
+    pattern = placed.pattern
+    second = pattern.first if slot == "R" else pattern.second
+    label = f"PATTERN {pattern.name} SLOT {slot}"
+    return (_half_moves(machine, placed, centre, frame, 1, pattern.first, options, label)
+            + _half_moves(machine, placed, centre, frame, 2, second, options, label))
+
+
+def _number(value: float, decimals: int) -> str:
+    text = f"{value:.{decimals}f}"
+    return "0." if text.strip("-0.") == "" else text.rstrip("0")
+
+
+def _axis_words(machine: Machine, q: np.ndarray, which: Sequence[int]) -> str:
+    words = []
+    for k in which:
+        axis = machine.axes[k]
+        value, decimals = (q[k] * DEG_PER_RAD, 5) if axis.rotary else (q[k] * MM_PER_M, 4)
+        words.append(f"{axis.name}{_number(value, decimals)}")
+    return " ".join(words)
+
+
+def _program(machine: Machine, groups: Sequence[tuple[int, float, list[Move]]], title: str,
+             options: SlotOptions, safe: float) -> str:
+    """G-code of moves grouped by tool: safe retract and indexation before each half."""
+    linear = [k for k, a in enumerate(machine.axes) if not a.rotary]
+    rotary = [k for k, a in enumerate(machine.axes) if a.rotary]
+    z = next(k for k in linear if machine.axes[k].name == "Z")
+    out = io.StringIO()
+    out.write(f"%\nO4001 ({title})\nG21 G90 G94 G17 G40 G80\n")
+    for tool, length, moves in groups:
+        out.write(f"(TOOL {tool}: LENGTH {length:g} MM)\nT{tool} M6\nG43 H{tool}\n")
+        for move in moves:
+            if move.comment.endswith("APPROACH"):
+                out.write(f"({move.comment})\n")
+                lifted = move.axes.copy()
+                lifted[z] = safe
+                out.write(f"G0 {_axis_words(machine, lifted, [z])}\n")
+                out.write(f"G0 {_axis_words(machine, lifted, rotary)}\n")
+                out.write(f"G0 {_axis_words(machine, lifted, linear)}\n")
+                out.write(f"G0 {_axis_words(machine, move.axes, linear)}\n")
+                continue
+            feed = f" F{_number(options.feed, 1)}" if move.comment == "PLUNGE" else ""
+            out.write(f"G1 {_axis_words(machine, move.axes, linear)}{feed}\n")
+        out.write(f"G0 Z{_number(safe * MM_PER_M, 4)}\nG49\n")
+    out.write("M30\n%\n")
+    return out.getvalue()
+
+
+def _radius(placed: Sequence[PlacedPattern], options: SlotOptions) -> float:
+    """Radius about the W origin of a sphere holding every slot of the part [m]."""
+    margin = options.length / 2 + options.spacing + options.tool_diameter + options.clearance
+    return max(float(np.linalg.norm(p.point)) for p in placed) + margin
+
+
+def _probe_rows(machine: Machine, placed: PlacedPattern, options: SlotOptions
+                ) -> list[tuple[object, ...]]:
+    """Fig. 4-9: two points per half and surface, outside area A, probed at the first
+    indexation: machine X Y Z of the nominal contact points [mm] and the surface normals in
+    machine coordinates (out of the material; the probe approaches along −n)."""
+    frame = _frame(machine, placed)
+    i, j, k = frame.T
+    pattern = placed.pattern
+    rotary = np.asarray(pattern.first)
+    R = pattern.feature_rotation()
+    surfaces = [("bottom", np.zeros(3), R[2])]
+    if pattern.process is Process.END_MILL_SLOT:
+        surfaces.append(("wall", 0.5 * options.tool_diameter * i - 0.5 * options.depth * k,
+                         -R[0]))
+    linear = [machine.axis_names.index(a) for a in ("X", "Y", "Z")]
+    labels, points, normals = [], [], []
+    for slot, offset in SLOTS:
+        centre = np.asarray(placed.point) + offset * options.spacing * i
+        for half, sign in ((1, -1.0), (2, 1.0)):
+            for name, shift, normal in surfaces:
+                for n, distance in enumerate((options.excluded,
+                                              options.excluded + options.probe_pitch), 1):
+                    labels.append((f"{pattern.name}{slot}", half, f"{name}-{n}"))
+                    points.append(centre + shift + sign * (distance + options.stylus_radius) * j)
+                    normals.append(normal)
+    Q = machine.inverse_kinematics(np.array(points), np.tile(rotary, (len(points), 1)))
+    for q in Q:
+        check_limits(machine, placed, 1, q)
+    angles = (rotary * DEG_PER_RAD).tolist()
+    return [(*label, *(np.round(q[linear] * MM_PER_M, 6) + 0.0).tolist(),
+             *(np.round(normal, 9) + 0.0).tolist(), *angles)
+            for label, q, normal in zip(labels, Q, normals, strict=True)]
+
+
+def build_test_part(machines: Machine | MachineSet, placed: Sequence[PlacedPattern],
+                    options: SlotOptions | None = None) -> TestPart:
+    """Design the validation part: R/U program, C source program, probing plan, tool table.
+
+    Args:
+        machines: The machine(s), one per tool length (see :func:`machine_for`).
+        placed: The placed patterns (one tool per distinct tool length, H1, H2, ...).
+        options: Slot geometry and probing.
+
+    Raises:
+        UnreachableIndexationError: If a move leaves the axis limits (naming the half and axis).
+        InvalidOptionError: For inconsistent options.
+    """
+    options = options or SlotOptions()
+    lengths = sorted({p.tool_length for p in placed})
+    tools = {length: n for n, length in enumerate(lengths, 1)}
+    ru: list[tuple[int, float, list[Move]]] = []
+    cs: list[tuple[int, float, list[Move]]] = []
+    plan: list[tuple[object, ...]] = []
+    for length in lengths:
+        machine = machine_for(machines, length)
+        here = [p for p in placed if p.tool_length == length]
+        ru_moves = [m for p in here for s, o in SLOTS[:2]
+                    for m in _slot_moves(machine, p, s, o, options)]
+        c_moves = [m for p in here for m in _slot_moves(machine, p, *SLOTS[2], options)]
+        ru.append((tools[length], length * MM_PER_M, ru_moves))
+        cs.append((tools[length], length * MM_PER_M, c_moves))
+        plan.extend(row for p in here for row in _probe_rows(machine, p, options))
+    machine = machine_for(machines, lengths[0])
+    z_axis = machine.axes[machine.axis_names.index("Z")]
+    safe = _radius(placed, options) + options.safe_height
+    if safe > z_axis.upper:
+        raise InvalidOptionError(
+            "safe_height", options.safe_height,
+            f"a rapid retract height (part radius {_radius(placed, options) * MM_PER_M:.1f} mm "
+            f"+ safe height) within the Z limit {z_axis.upper * MM_PER_M:g} mm: place the "
+            "patterns closer to the rotary axes")
+    table = {tools[length]: length * MM_PER_M for length in lengths}
+    return TestPart(_program(machine, ru, "MISMATCH TEST PART: SLOTS R AND U", options, safe),
+                    _program(machine, cs, "MISMATCH TEST PART: SLOTS C, TO COMPENSATE", options,
+                             safe), tuple(plan), table)
+
+
+@dataclass(frozen=True)
+class TestPartFiles:
+    """What :func:`write_test_part` wrote.
+
+    Attributes:
+        reference_and_uncompensated: R and U slots.
+        compensated_source: C slots before compensation (the ``--original`` of a verify).
+        compensated: C slots compensated by the real pipeline.
+        plan: The probing plan (CSV).
+        tool_table: The tool table (YAML, H number: mm).
+        summary: The compensation's summary.
+    """
+
+    reference_and_uncompensated: Path
+    compensated_source: Path
+    compensated: Path
+    plan: Path
+    tool_table: Path
+    summary: EphemeralSummary
+
+
+def _plan_csv(plan: Sequence[tuple[object, ...]]) -> str:
+    lines = [",".join(PLAN_COLUMNS)]
+    for row in plan:
+        lines.append(",".join(f"{v:.6f}".rstrip("0").rstrip(".") if isinstance(v, float)
+                              else str(v) for v in row))
+    return "\n".join(lines) + "\n"
+
+
+def write_test_part(machines: MachineSet, placed: Sequence[PlacedPattern],
+                    directory: str | os.PathLike[str], options: SlotOptions | None = None,
+                    *, inputs: dict[str, str | os.PathLike[str] | None] | None = None
+                    ) -> TestPartFiles:
+    """Design the part, compensate its C slots with the real pipeline, write every file.
+
+    The C program is compensated in a temporary folder; all files are then renamed into
+    ``directory`` together (:class:`machtool.atomic.AtomicFiles`), so that a failure leaves
+    nothing behind.
+
+    Args:
+        machines: The actual machine and its errors (compensation), one per tool length.
+        placed: The placed patterns.
+        directory: An existing folder.
+        options: Slot geometry and probing.
+        inputs: Files the run reads, by option (never overwritten).
+
+    Raises:
+        OutputFileError: For a missing folder or an output that is an input.
+        UnreachableIndexationError, CompensationError: See :func:`build_test_part` and
+            :func:`machtool.ephemeral.compensate_program`.
+    """
+    folder = Path(directory)
+    names = {"R and U program": folder / "mismatch-RU.nc",
+             "C source program": folder / "mismatch-C.nc",
+             "compensated C program": folder / "mismatch-C.comp.nc",
+             "probing plan": folder / "probing-plan.csv",
+             "tool table": folder / "tools.yaml"}
+    check_outputs(dict(inputs or {}), names)
+    part = build_test_part(machines, placed, options)
+    table = "".join(f"{h}: {length:.4f}\n" for h, length in part.tool_table.items())
+    with tempfile.TemporaryDirectory() as scratch:
+        source = Path(scratch) / "mismatch-C.nc"
+        source.write_text(part.compensated_source, encoding="utf-8")
+        target = Path(scratch) / "mismatch-C.comp.nc"
+        summary = compensate_program(machines, source, target,
+                                     EphemeralOptions(tool_table=part.tool_table),
+                                     progress=False)
+        compensated = target.read_text(encoding="utf-8")
+    texts = dict(zip(names, (part.reference_and_uncompensated, part.compensated_source,
+                             compensated, _plan_csv(part.plan), table), strict=True))
+    with AtomicFiles() as files:
+        for label, path in names.items():
+            files.open(path).write(texts[label])
+    return TestPartFiles(*names.values(), summary)
+
+
+__all__ = ["PLAN_COLUMNS", "SLOTS", "SlotOptions", "TestPart", "TestPartFiles",
+           "build_test_part", "write_test_part"]

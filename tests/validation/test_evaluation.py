@@ -1,0 +1,159 @@
+"""Eq. 4-8 on probed points, Tables 4-4 / 4-5's effectiveness, the plots, and a probe simulated on
+the actual machine (the cut surfaces of both halves) against the predicted mismatch."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from machtool.ephemeral import MachineSet
+from machtool.errors.errorset import ErrorSet
+from machtool.exceptions import InvalidOptionError
+from machtool.validation import Convention, PlacedPattern, ProbeFileError, mismatch_sensitivity
+from machtool.validation.evaluation import (
+    evaluate_mismatches,
+    format_evaluation,
+    parse_probed_points,
+    plot_evaluation,
+    read_probed_points,
+)
+from machtool.validation.programs import PLAN_COLUMNS, build_test_part
+
+#: Table 4-4 (x) and 4-5 (z) of Givi 2015: reference, uncompensated, compensated [µm], improvement
+TABLE_4_4 = {1: (1, 175, 32, 82), 2: (1, 50, 6, 88), 3: (1, 185, 37, 80), 4: (1, 44, 13, 70),
+             5: (1, 184, 18, 90)}
+TABLE_4_5 = {1: (1, 210, 3, 99), 2: (2, 152, 3, 98), 3: (1, 107, 3, 97), 4: (3, 155, 3, 98),
+             5: (3, 230, 6, 98), 6: (1, 20, 7, 65), 7: (1, 172, 38, 78)}
+
+
+@pytest.fixture(scope="module")
+def part():
+    machines = MachineSet("hu40t", ErrorSet.zero())
+    return machines, build_test_part(machines, [PlacedPattern.thesis(n) for n in range(1, 8)])
+
+
+def _csv(rows) -> str:
+    return ",".join(PLAN_COLUMNS) + "\n" + "\n".join(",".join(map(str, r)) for r in rows) + "\n"
+
+
+def _with_steps(plan, steps: dict) -> str:
+    """The plan's nominal points, the second half of each slot moved so that half 1 − half 2
+    along the surface's axis is steps[(pattern, slot, surface)] [µm] (normals n: bottom +k,
+    wall −i: the axis is n for the bottom, −n for the wall)."""
+    rows = []
+    for row in plan:
+        row = list(row)
+        number, slot, surface = row[0][:-1], row[0][-1], row[2].split("-")[0]
+        if row[1] == 2:
+            axis = np.array(row[6:9], float) * (1 if surface == "bottom" else -1)
+            shift = -steps.get((int(number), slot, surface), 0.0) * 1e-3 * axis
+            row[3:6] = (np.array(row[3:6], float) + shift).tolist()
+        rows.append(row)
+    return _csv(rows)
+
+
+def test_eq_4_8_and_the_effectiveness_of_tables_4_4_and_4_5(part) -> None:
+    """Raw slot steps R, U + R, C + R give Eq. 4-8's U and C and the tables' improvement."""
+    _, test_part = part
+    steps = {}
+    for table, surface in ((TABLE_4_4, "wall"), (TABLE_4_5, "bottom")):
+        for n, (r, u, c, _) in table.items():
+            steps |= {(n, "R", surface): r, (n, "U", surface): u + r, (n, "C", surface): c + r}
+    evaluation = evaluate_mismatches(parse_probed_points(_with_steps(test_part.plan, steps)))
+    for table, component in ((TABLE_4_4, "EXV"), (TABLE_4_5, "EZV")):
+        rows = {int(r.pattern): r for r in evaluation.component(component)}
+        assert set(rows) == set(table)
+        for n, (r, u, c, improvement) in table.items():
+            assert rows[n].reference * 1e6 == pytest.approx(r, abs=1e-6)
+            assert rows[n].uncompensated * 1e6 == pytest.approx(u, abs=1e-6)
+            assert rows[n].compensated * 1e6 == pytest.approx(c, abs=1e-6)
+            # "approximate" in the thesis: 230 → 6 µm is 97.4 %, printed 98
+            assert rows[n].effectiveness == pytest.approx(improvement, abs=0.7)
+    text = format_evaluation(evaluation)
+    assert "Table 4-4" in text and "Table 4-5" in text
+
+
+def test_probe_simulated_on_the_actual_machine_measures_the_predicted_mismatch(part) -> None:
+    """The actual tool tips of each half, seen in the probing coordinates (first indexation),
+    displace the nominal probe points; Eq. 4-8 then equals ΔJ·Ep (SURFACE convention; EZV
+    rows are the THESIS ones too for patterns 1–5) to first order, at the mean probed point of
+    the second half: subtracting the reference slot (Eq. 4-8) removes the change of the first
+    indexation's error along the slot between the halves' points. (The simulated probe sees the
+    tool tip put on each point, at the wall's height and offset for the side wall.)"""
+    machines, test_part = part
+    rng = np.random.default_rng(3)
+    names = ("EA0B", "EC0B", "EX0C", "EA0C", "EB0C", "EB0Z", "EA0Y", "EC0Y")
+    errors = ErrorSet.random(names, rng, 30e-6, 30e-6)
+    rows, centres = [], {}
+    actuals = {length: machines.get(length).with_errors(errors) for length in (137.9, 212.48)}
+    for row in test_part.plan:
+        number, slot = int(row[0][:-1]), row[0][-1]
+        placed = PlacedPattern.thesis(number)
+        nominal = machines.get(placed.tool_length * 1e3)
+        actual = actuals[round(placed.tool_length * 1e3, 2)]
+        rotary = placed.pattern.first if (slot == "R" or row[1] == 1) else placed.pattern.second
+        q_probe = np.r_[np.array(row[3:6], float) * 1e-3, placed.pattern.first]
+        R1, w = nominal.tool_in_workpiece(q_probe[None], actual=False)
+        q_cut = nominal.inverse_kinematics(w[0], np.asarray(rotary))
+        _, p_nominal = nominal.tool_in_workpiece(q_cut[None], actual=False)
+        _, p_actual = actual.tool_in_workpiece(q_cut[None])
+        shift = R1[0].T @ (p_actual[0] - p_nominal[0])
+        if slot == "U" and row[1] == 2:
+            centres.setdefault((number, row[2].split("-")[0]), []).append(w[0])
+        rows.append([*row[:3], *((np.array(row[3:6], float) + shift * 1e3).tolist()), *row[6:]])
+    evaluation = evaluate_mismatches(parse_probed_points(_csv(rows)))
+    for n in range(1, 8):
+        thesis = PlacedPattern.thesis(n)
+        for r in evaluation.results:
+            if r.pattern != str(n):
+                continue
+            surface, index = ("wall", 0) if r.component == "EXV" else ("bottom", 2)
+            placed = PlacedPattern(thesis.pattern, tuple(np.mean(centres[(n, surface)], axis=0)),
+                                   thesis.tool_length)
+            delta = mismatch_sensitivity(machines, placed, names,
+                                         convention=Convention.SURFACE)
+            assert r.uncompensated == pytest.approx(delta.predict(errors)[index], rel=1e-3,
+                                                    abs=3e-9)  # second order: error²·lever
+            assert abs(r.reference) > 1e-9  # the first indexation's error changes along the slot
+
+
+def test_plot_files(tmp_path, part) -> None:
+    _, test_part = part
+    evaluation = evaluate_mismatches(parse_probed_points(
+        _with_steps(test_part.plan, {(3, "U", "bottom"): 100.0, (3, "C", "bottom"): 5.0})))
+    for suffix, magic in (("png", b"\x89PNG"), ("svg", b"<?xml")):
+        target = tmp_path / f"mismatch.{suffix}"
+        plot_evaluation(evaluation, target)
+        assert target.read_bytes().startswith(magic)
+    with pytest.raises(InvalidOptionError, match=r"\.png, \.svg or \.pdf"):
+        plot_evaluation(evaluation, tmp_path / "mismatch.txt")
+
+
+def test_bad_probed_files(tmp_path, part) -> None:
+    _, test_part = part
+    good = _with_steps(test_part.plan, {})
+    lines = good.splitlines()
+    no_half = "\n".join(line for line in lines if not (line.startswith("3U,2,bottom")))
+    with pytest.raises(ProbeFileError, match="slot 3U: bottom points of half 1 only, none of "
+                                             "half 2"):
+        evaluate_mismatches(parse_probed_points(no_half, "probed.csv"), source="probed.csv")
+    bad = lines[:]
+    bad[5] = bad[5].replace(bad[5].split(",")[4], "abc", 1)
+    with pytest.raises(ProbeFileError, match=r"probed.csv:6: y 'abc' is not a finite number"):
+        parse_probed_points("\n".join(bad), "probed.csv")
+    with pytest.raises(ProbeFileError, match="missing column"):
+        parse_probed_points("slot,half,point,x,y\n3U,1,bottom-1,0,0\n", "probed.csv")
+    with pytest.raises(ProbeFileError, match="pattern '9' is not known"):
+        evaluate_mismatches(parse_probed_points("slot,half,point,x,y,z\n9U,1,bottom-1,0,0,0\n"))
+    no_reference = "\n".join(line for line in lines if not line.startswith("3R"))
+    with pytest.raises(ProbeFileError, match="no reference slot 3R"):
+        evaluate_mismatches(parse_probed_points(no_reference))
+    with pytest.raises(ProbeFileError, match="half '3'"):
+        parse_probed_points("slot,half,point,x,y,z\n3U,3,bottom-1,0,0,0\n")
+    with pytest.raises(ProbeFileError, match="cannot be read"):
+        read_probed_points(tmp_path / "none.csv")
+    path = Path(tmp_path / "ok.csv")
+    path.write_text(good, encoding="utf-8")
+    assert len(read_probed_points(path)) == len(test_part.plan)

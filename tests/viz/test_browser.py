@@ -1,0 +1,210 @@
+"""A real browser (issue 11, item 4): headless Chromium on the static page and on the live
+server of ``machtool view``; the scene is waited for, screenshotted (kept as an artifact), the
+canvas checked not blank, and the error vectors checked: their count and their magnified length
+``magnify × (EXV, EYV, EZV)``, placed in the workpiece frame. The live server must listen on
+127.0.0.1 only, and ``machtool view`` must stop on Ctrl-C (SIGINT) leaving no process and no
+open port behind."""
+
+from __future__ import annotations
+
+import os
+import re
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from viz_support import ERRORS, MACHINES, REPO, SLOT, png_pixels, wait_for_scene
+
+from machtool.compensation import compensate
+from machtool.machine import Machine
+from machtool.viz.field import densify, error_field, read_program
+
+EVERY = 2
+ENV = {**os.environ, "PYTHONPATH": str(REPO / "src"), "MACHTOOL_MACHINES": str(MACHINES)}
+VIEW = [sys.executable, "-m", "machtool.cli.main", "view", "hu40t", "--errors", str(ERRORS),
+        "--gcode", str(SLOT), "--every", str(EVERY)]
+
+
+def _expected(machine: Machine) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Points [m], magnified vectors in W [m] (before, after), and ^F T_W at the shown pose."""
+    program = read_program(machine, SLOT)
+    Q = program.commands[program.every(EVERY)]
+    before = error_field(machine, Q)
+    after = error_field(machine, compensate(machine, Q).compensated, Q)
+    workpiece, _ = machine.placements(program.commands[0], actual=False)
+    return before, after, workpiece.homogeneous
+
+
+def _check_vectors(scene: dict, field, magnify: float, placement: np.ndarray) -> None:
+    vertices = np.array(scene["vertices"]).reshape(-1, 2, 3)
+    assert vertices.shape[0] == len(field)
+    np.testing.assert_allclose(vertices[:, 0], field.points, atol=2e-7)
+    drawn = vertices[:, 1] - vertices[:, 0]
+    np.testing.assert_allclose(drawn, field.vectors(magnify), atol=2e-7)
+    np.testing.assert_allclose(np.linalg.norm(drawn, axis=1), magnify * field.magnitudes,
+                               rtol=1e-5, atol=3e-7)
+    np.testing.assert_allclose(np.array(scene["placement"]).reshape(4, 4).T, placement,
+                               atol=1e-6)
+
+
+def _check_canvas(driver, artifact: Path, hide: str) -> None:
+    """Screenshot; not blank; hiding the machine changes it (both kept: ``NAME.png``,
+    ``NAME-hidden.png``)."""
+    time.sleep(0.5)
+    shot = driver.get_screenshot_as_png()
+    artifact.write_bytes(shot)
+    pixels = png_pixels(shot)
+    colours = np.unique(pixels.reshape(-1, 3), axis=0).shape[0]
+    assert colours > 200, f"canvas looks blank: {colours} colours"
+    driver.execute_script(f"machtoolLayer({hide!r}.split('/'), false)")
+    time.sleep(0.5)
+    hidden = driver.get_screenshot_as_png()
+    artifact.with_name(f"{artifact.stem}-hidden.png").write_bytes(hidden)
+    changed = np.any(png_pixels(hidden) != pixels, axis=2).mean()
+    driver.execute_script(f"machtoolLayer({hide!r}.split('/'), true)")
+    assert changed > 0.01, f"hiding the machine changed only {changed:.2%} of the pixels"
+
+
+PLACEMENT_JS = """
+var root = viewer.scene_tree.find(['meshcat', 'machtool', 'main']).object;
+var node = viewer.scene_tree.find(arguments[0].split('/')).object;
+root.updateMatrixWorld(true);
+return Array.from(root.matrixWorld.clone().invert().multiply(node.matrixWorld).elements);
+"""
+
+
+def _check_animation_and_layers(driver, machine: Machine) -> None:
+    """The program's animation is loaded and scrubs the machine to the program's last pose;
+    the legend's switch hides and shows the "after" layer."""
+    from selenium.webdriver.common.by import By
+
+    program = read_program(machine, SLOT)
+    frames = densify(machine, program.commands).shape[0]
+    animator = driver.execute_script(
+        "var a = viewer.animator; return {actions: a.actions.length, duration: a.duration, "
+        "scrubber: a.time_scrubber !== null};")
+    assert animator["actions"] == 9 + 2  # the 9 visuals, the workpiece, the tool frame
+    assert animator["duration"] == pytest.approx((frames - 1) / 30, abs=1e-6)
+    assert animator["scrubber"]
+    driver.execute_script("viewer.animator.seek(viewer.animator.duration);")
+    drawn = np.array(driver.execute_script(PLACEMENT_JS, "meshcat/machtool/main/workpiece"))
+    workpiece, _ = machine.placements(program.commands[-1], actual=False)
+    np.testing.assert_allclose(drawn.reshape(4, 4).T, workpiece.homogeneous, atol=1e-5)
+    from machtool.viz.viewer import Viewer
+
+    table = "machine/visuals/c_table_0"  # a visual of the machine moves along too
+    expected = Viewer(machine)._placements(program.commands[-1])[table]
+    drawn = np.array(driver.execute_script(PLACEMENT_JS, f"meshcat/machtool/main/{table}"))
+    np.testing.assert_allclose(drawn.reshape(4, 4).T, expected, atol=1e-5)
+    driver.execute_script("viewer.animator.seek(0);")
+    visible = ("return viewer.scene_tree.find("
+               "'meshcat/machtool/main/workpiece/errors/after'.split('/')).object.visible;")
+    switch = driver.find_element(By.CSS_SELECTOR, 'input[data-layer="after"]')
+    assert driver.execute_script(visible) is True
+    switch.click()
+    assert driver.execute_script(visible) is False
+    switch.click()
+    assert driver.execute_script(visible) is True
+
+
+def test_static_page_in_chromium(browser, machine, artifacts, tmp_path) -> None:
+    from machtool.cli.main import main
+
+    page = tmp_path / "slot.html"
+    assert main([*VIEW[3:], "--html", str(page)]) == 0
+    browser.get(page.as_uri())
+    scene = wait_for_scene(browser)
+    before, after, placement = _expected(machine)
+    assert scene["vectorObjects"] == 2  # before and after compensation
+    _check_vectors(scene, before, 200.0, placement)
+    _check_vectors(wait_for_scene(browser, "after"), after, 200.0, placement)
+    _check_canvas(browser, artifacts / "viewer-static.png", "meshcat/machtool/main/machine")
+    _check_animation_and_layers(browser, machine)
+
+
+def _listening(pid: int) -> list[tuple[str, int]]:
+    """(address, port) of every TCP socket process ``pid`` listens on (IPv4 and IPv6)."""
+    inodes = set()
+    for fd in Path(f"/proc/{pid}/fd").iterdir():
+        target = os.readlink(fd) if fd.is_symlink() else ""
+        match = re.fullmatch(r"socket:\[(\d+)\]", target)
+        if match:
+            inodes.add(match.group(1))
+    out = []
+    for table, width in (("tcp", 8), ("tcp6", 32)):
+        for line in Path(f"/proc/{pid}/net/{table}").read_text().splitlines()[1:]:
+            fields = line.split()
+            if fields[3] == "0A" and fields[9] in inodes:  # LISTEN
+                address, port = fields[1].split(":")
+                out.append((address if len(address) != width or width == 32 else
+                            socket.inet_ntoa(bytes.fromhex(address)[::-1]), int(port, 16)))
+    return out
+
+
+def _session(sid: int) -> list[int]:
+    members = []
+    for name in os.listdir("/proc"):
+        if name.isdigit():
+            try:
+                fields = Path("/proc", name, "stat").read_text().rsplit(")", 1)[1].split()
+            except OSError:
+                continue
+            if int(fields[3]) == sid:  # field 6: session id
+                members.append(int(name))
+    return members
+
+
+def _port_open(port: int) -> bool:
+    with socket.socket() as s:
+        s.settimeout(1.0)
+        return s.connect_ex(("127.0.0.1", port)) == 0
+
+
+def test_live_server_in_chromium_and_ctrl_c(browser, machine, artifacts) -> None:
+    process = subprocess.Popen(VIEW, env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                               text=True, start_new_session=True)
+    try:
+        url = None
+        deadline = time.monotonic() + 60
+        while url is None and time.monotonic() < deadline:
+            line = process.stdout.readline()
+            if not line:
+                break
+            match = re.search(r"(http://\S+)", line)
+            url = match.group(1) if match else None
+        assert url is not None, process.stderr.read() if process.poll() is not None else ""
+        assert url.startswith("http://127.0.0.1:")
+        sockets = _listening(process.pid)
+        assert len(sockets) == 2, sockets  # the HTTP/websocket port and the ZMQ port
+        assert all(address == "127.0.0.1" for address, _ in sockets), sockets
+        assert _session(process.pid) == [process.pid]  # no server subprocess
+        browser.get(url)
+        from selenium.webdriver.support.ui import WebDriverWait
+
+        # The server sends the animation last (LoopbackServer): then the scene is complete.
+        WebDriverWait(browser, 30, poll_frequency=0.2).until(
+            lambda d: d.execute_script("return viewer.animator.actions.length > 0"))
+        scene = wait_for_scene(browser)
+        before, after, placement = _expected(machine)
+        assert scene["vectorObjects"] == 2
+        _check_vectors(scene, before, 200.0, placement)
+        _check_vectors(wait_for_scene(browser, "after"), after, 200.0, placement)
+        _check_canvas(browser, artifacts / "viewer-live.png", "meshcat/machtool/main/machine")
+        _check_animation_and_layers(browser, machine)
+        process.send_signal(signal.SIGINT)  # the browser still connected
+        _, err = process.communicate(timeout=30)
+        assert process.returncode == 130, err
+        assert err.strip().splitlines()[-1] == "machtool: interrupted; nothing written"
+        assert "Traceback" not in err
+        assert _session(process.pid) == []
+        assert not any(_port_open(port) for _, port in sockets)
+        browser.get("about:blank")
+    finally:
+        if process.poll() is None:
+            os.killpg(process.pid, signal.SIGKILL)
+            process.wait()
