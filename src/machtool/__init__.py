@@ -36,6 +36,17 @@ _EXPORTS = {
     "Criteria": "machtool.compensation", "Flag": "machtool.compensation",
     "ConeFrustumFrame": "machtool.compensation", "FixedFrame": "machtool.compensation",
     "assess": "machtool.compensation", "split_residual": "machtool.compensation",
+    # mismatch tests (chapter 4)
+    "thesis_pattern": "machtool.validation", "THESIS_PATTERNS": "machtool.validation",
+    "THESIS_POINTS_MM": "machtool.validation", "Pattern": "machtool.validation",
+    "mismatch_sensitivity": "machtool.validation",
+    "mismatch_sensitivities": "machtool.validation", "observability": "machtool.validation",
+    "search_observable": "machtool.validation", "minimal_link_errors": "machtool.validation",
+    "identify": "machtool.validation", "build_test_part": "machtool.validation",
+    "evaluate_mismatches": "machtool.validation",
+    # the viewer and plots (extras viewer, plots)
+    "Viewer": "machtool.viz", "LoopbackServer": "machtool.viz", "plot_errors": "machtool.viz",
+    "error_field": "machtool.viz", "read_program": "machtool.viz",
 }
 
 __all__ = ["MachtoolError", "__version__", *sorted(_EXPORTS)]
