@@ -427,6 +427,8 @@ class PointCompensator:
         try:
             result = self.strategy.compensate(machine, targets, dcl=dcl,
                                               previous=self.previous)
+            assessment = assess(machine, result, self.strategy.relevance, dcl,
+                                self.options.criteria)
         except CompensationError as error:
             if error.line is not None or error.point is None:
                 raise
@@ -467,8 +469,6 @@ class PointCompensator:
         if not np.all(np.isfinite(out)):
             i = int(np.flatnonzero(~np.all(np.isfinite(out), axis=1))[0])
             raise CompensationError(int(lines[i]), "the compensated program value is not finite")
-        assessment = assess(machine, result, self.strategy.relevance, dcl,
-                            self.options.criteria)
         if len(targets):
             self.previous = (targets[-1].copy(), result.compensated[-1].copy())
         return result, out, assessment
@@ -896,17 +896,17 @@ def _compensate_chunk(compensator: PointCompensator, data: _ChunkInput, detail: 
     unconverged = 0
     tools = data.tools[point_block]
     lines = data.lines[point_block]
-    tool_lengths = np.unique(tools)
     relevance = compensator.strategy.relevance
     statistics = CompensabilitySummary(relevance.components, relevance.irrelevant)
-    assessments: list[tuple[slice | np.ndarray, Compensability]] = []
-    for tool in tool_lengths:
+    assessments: list[tuple[slice, Compensability]] = []
+    # Runs of one tool length, in program order: the strategy sees consecutive points, and
+    # each run's first point follows the previous run's last (no-reversal constraints).
+    key = np.where(np.isnan(tools), -1.0, tools)  # tool lengths are >= 0
+    starts = np.flatnonzero(np.r_[True, key[1:] != key[:-1]]) if n else np.zeros(0, int)
+    for a, b in zip(starts.tolist(), np.r_[starts[1:], n].tolist(), strict=True):
+        tool = tools[a]
         machine = compensator.machines.get(None if np.isnan(tool) else float(tool))
-        # One tool (most chunks): a slice, so that nothing is gathered or scattered by mask.
-        mask = (slice(None) if len(tool_lengths) == 1
-                else np.isnan(tools) if np.isnan(tool) else tools == tool)
-        if len(tool_lengths) > 1:  # groups are not in program order: no predecessor
-            compensator.previous = None
+        mask = slice(a, b)
         result, out_program[mask], assessment = compensator.run(machine, program[mask],
                                                                 lines[mask])
         statistics.add(assessment, lines[mask])
@@ -917,8 +917,6 @@ def _compensate_chunk(compensator: PointCompensator, data: _ChunkInput, detail: 
         after[mask] = result.after
         iterations[mask] = result.iterations
         unconverged += int(np.count_nonzero(~result.converged))
-    if len(tool_lengths) > 1:
-        compensator.previous = None
     maxima = tuple(float(np.sqrt(np.max(np.einsum("ij,ij->i", t[:, k], t[:, k]))))
                    for t in (before, after) for k in (slice(0, 3), slice(3, 6)))
     return _ChunkOutput(
@@ -930,9 +928,9 @@ def _compensate_chunk(compensator: PointCompensator, data: _ChunkInput, detail: 
                             _in_order(assessments, n)) if detail else None)
 
 
-def _in_order(parts: list[tuple[slice | np.ndarray, Compensability]], n: int
+def _in_order(parts: list[tuple[slice, Compensability]], n: int
               ) -> Compensability:
-    """The per-point assessments of a chunk's tool-length groups, in output order."""
+    """The per-point assessments of a chunk's runs of one tool length, in output order."""
     if len(parts) == 1:
         return parts[0][1]
     first = parts[0][1]

@@ -41,7 +41,7 @@ from machtool.ephemeral import (
     PointCompensator,
     tool_length_of,
 )
-from machtool.exceptions import ProgramMismatchError
+from machtool.exceptions import CompensationError, ProgramMismatchError
 from machtool.gcode import BlockKind, FeedMode, ProgramReader
 from machtool.units import MM_PER_M
 
@@ -389,8 +389,10 @@ def _selected(selector: np.ndarray | None, twists: np.ndarray) -> np.ndarray:
 def _damping_threshold(strategy: object) -> float:
     """Singular values of the relevant Jacobian below which verify, like the optimised
     compensation's damping, does not judge the residual (the default ε when undamped)."""
-    damping = getattr(strategy, "damping", None)
-    return DEFAULT_THRESHOLD if damping is None else damping.threshold
+    if not hasattr(strategy, "damping"):  # the regular compensation: the default threshold
+        return DEFAULT_THRESHOLD
+    damping = strategy.damping
+    return 0.0 if damping is None else damping.threshold  # undamped: exact rank loss only
 
 
 def _beyond_resolution(machine, compensator: PointCompensator, C: np.ndarray, Q0: np.ndarray,
@@ -552,8 +554,14 @@ def verify_program(
             targets[~ends], tangents[~ends] = _best_on_path(
                 machine, compensator, Qc[~ends], starts[segment[ins]], P[segment[ins]], lever)
         Q0 = compensator.axes_of(machine, targets)
-        selector = None if relevance.is_everything else relevance.selectors(
-            machine.desired_cutter_locations(Q0))
+        try:
+            selector = None if relevance.is_everything else relevance.selectors(
+                machine.desired_cutter_locations(Q0))
+        except CompensationError as error:  # an undefined feature frame, at a point
+            if error.point is None:
+                raise
+            raise CompensationError(int(c_lines[index[error.point]]), error.reason,
+                                    error.valid) from None
         before[mask] = _selected(selector, machine.twists(Q0))
         residual[mask] = _selected(selector, machine.twists(Qc, targets=Q0))
         compensable[mask], uncompensable[mask] = split_residual(

@@ -282,3 +282,98 @@ def test_no_reversal_holds_across_chunks(tmp_path: Path) -> None:
         progress=False)
     x = xs(free.read_bytes())
     assert any(b > a for a, b in itertools.pairwise(x))  # without it, X reverses
+
+
+def _reversing_program(path: Path, tools: bool = False) -> None:
+    """120 small steps sweeping B through −30…30° with slowly moving X Y Z (the review's
+    program: a QP at most points with --no-reversal, damped near b = 0)."""
+    lines = ["G21 G90 G94 G17", "G0 X0 Y0 Z200 B-30 C0", "G1 F1000"]
+    if tools:
+        lines.insert(1, "G43 H1")
+    for i in range(1, 121):
+        if tools and i == 41:
+            lines.append("G43 H2")
+        lines.append(f"X{0.0005 * i:.4f} Y{-0.0005 * i:.4f} Z{200 + 0.0005 * i:.4f} "
+                     f"B{-30 + 0.5 * i:.1f} C{0.5 * i:.1f}")
+    path.write_text("\n".join([*lines, "M30"]) + "\n")
+
+
+def test_damping_off_is_off(capsys, tmp_path: Path) -> None:
+    program = tmp_path / "p.nc"
+    _reversing_program(program)
+    reports = {}
+    for damping in ("off", "auto"):
+        report = tmp_path / f"{damping}.json"
+        code, out, err = _run(capsys, ["compensate", "hu40t", "--gcode", str(program), "-o",
+                                       str(tmp_path / f"{damping}.nc"), "--mode", "optimised",
+                                       "--process", "drill", "--damping", damping,
+                                       "--report", str(report), "--max-segment", "0"])
+        assert code == 0, err
+        reports[damping] = json.loads(report.read_text())["points"]
+        assert (f"damping {'off' if damping == 'off' else 'threshold 0.01'}") in out
+    assert max(p["lambda"] for p in reports["off"]) == 0.0
+    assert max(p["lambda"] for p in reports["auto"]) == pytest.approx(0.01)
+    code, _, err = _run(capsys, ["compensate", "hu40t", "-o", str(tmp_path / "r.nc"),
+                                 "--damping", "off"])
+    assert code == 2 and "--damping needs --mode optimised" in err
+
+
+@pytest.mark.parametrize("process", ["face", "drill", "ball-slot"])
+def test_damped_qps_near_the_pole_are_solved(capsys, tmp_path: Path, process: str) -> None:
+    """OSQP took the damped directions' small curvature (σ² + λ² ≈ 1e-4) for dual
+    infeasibility and the program was refused at line 62."""
+    program = tmp_path / "p.nc"
+    _reversing_program(program)
+    report = tmp_path / "r.json"
+    code, _, err = _run(capsys, ["compensate", "hu40t", "--gcode", str(program), "-o",
+                                 str(tmp_path / "o.nc"), "--mode", "optimised", "--process",
+                                 process, "--no-reversal", "--report", str(report),
+                                 "--max-segment", "0"])
+    assert code == 0, err
+    points = [p for p in json.loads(report.read_text())["points"] if p["line"] > 3]
+    for axis in "XYZBC":
+        values = [p["compensated"][axis] for p in points]
+        programmed = [p["nominal"][axis] for p in points]
+        for (a, b), (pa, pb) in zip(itertools.pairwise(values), itertools.pairwise(programmed),
+                                    strict=True):
+            assert (b - a) * np.sign(pb - pa) >= -1e-12, axis
+
+
+def test_no_reversal_holds_across_a_tool_change(capsys, tmp_path: Path) -> None:
+    program = tmp_path / "p.nc"
+    _reversing_program(program, tools=True)
+    table = tmp_path / "tools.yaml"
+    table.write_text("1: 100.0\n2: 100.001\n")
+    report = tmp_path / "r.json"
+    code, _, err = _run(capsys, ["compensate", "hu40t", "--gcode", str(program), "-o",
+                                 str(tmp_path / "o.nc"), "--mode", "optimised", "--process",
+                                 "drill", "--no-reversal", "--tool-table", str(table),
+                                 "--report", str(report), "--max-segment", "0"])
+    assert code == 0, err
+    points = json.loads(report.read_text())["points"]
+    z = [p["compensated"]["Z"] for p in points if p["line"] > 4]
+    assert len(z) == 120 and all(b >= a - 1e-12 for a, b in itertools.pairwise(z))
+
+
+def test_verify_takes_the_damping_the_program_was_compensated_with(capsys,
+                                                                   tmp_path: Path) -> None:
+    output = tmp_path / "c.nc"
+    code, _, err = _run(capsys, ["compensate", "hu40t", "--gcode", str(CURVED), "-o",
+                                 str(output), "--mode", "optimised", "--process", "ball-slot",
+                                 "--damping", "0.05", "--quiet"])
+    assert code == 0, err
+    verify = ["verify", "hu40t", "--original", str(CURVED), "--compensated", str(output),
+              "--process", "ball-slot"]
+    code, out, _ = _run(capsys, verify)
+    assert code == 1, out  # judged at the default 0.01, the damped points look undone
+    code, out, _ = _run(capsys, [*verify, "--damping", "0.05"])
+    assert code == 0, out
+
+
+def test_an_undefined_cone_frame_in_regular_mode_names_the_line(capsys, tmp_path: Path) -> None:
+    pole = next(i for i, line in enumerate(CURVED.read_text().splitlines(), 1)
+                if " B0. " in line)
+    code, _, err = _run(capsys, ["compensate", "hu40t", "--gcode", str(CURVED), "-o",
+                                 str(tmp_path / "o.nc"), "--process", "flank-cone",
+                                 "--cone-axis", "0 0 1"])
+    assert code == 2 and f"line {pole}: the tool axis is parallel to the cone axis" in err

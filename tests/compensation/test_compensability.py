@@ -75,7 +75,27 @@ def test_all_six_components_stay_bounded_at_the_pole(hu40t_first: Machine) -> No
     result = RegularCompensation().compensate(hu40t_first, sweep(B_SWEEP))
     judged = assess(hu40t_first, result, Relevance())
     assert judged.r_linear.max() < 1.3 and judged.r_angular.max() < 0.95
-    assert judged.count(Flag.UNCOMPENSABLE) == len(B_SWEEP)  # the 5-axis rotation remains
+    # The rotation no axis produces anywhere remains (1.9-11.8 µrad of EAV along the sweep),
+    # reported, not flagged.
+    assert np.abs(judged.relevant_after[:, 3:]).max(axis=1).min() > 1.5e-6
+    assert judged.count(Flag.COMPENSABLE) == len(B_SWEEP)
+
+
+def test_a_residual_is_uncompensable_only_where_the_machine_cannot_produce_it(
+        hu40t_first: Machine) -> None:
+    """Regular compensation judged on the ball-end slot's components: it leaves EAV at every
+    point, but only at b = 0 is that the machine's (σ_min of F H J ≈ 0); elsewhere the point
+    is compensable (the optimised mode cancels it there)."""
+    b = np.array([-2.0, -0.7, 0.0, 0.7, 2.0])
+    relevance = Relevance.of("ball-slot")
+    regular = RegularCompensation(relevance).compensate(hu40t_first, sweep(b))
+    judged = assess(hu40t_first, regular, relevance)
+    assert np.all(np.abs(judged.relevant_after[:, 2]) > 5e-6)  # EAV left everywhere
+    assert [judged.flag(i) for i in range(5)] == [Flag.COMPENSABLE, Flag.COMPENSABLE,
+                                                  Flag.UNCOMPENSABLE, Flag.COMPENSABLE,
+                                                  Flag.COMPENSABLE]
+    strict = assess(hu40t_first, regular, relevance, criteria=Criteria(singular_threshold=0.02))
+    assert strict.flag(1) is Flag.UNCOMPENSABLE  # σ_min = 0.0119 at 0.7°
 
 
 def test_the_ratio_band_and_tolerances_decide_the_flags(hu40t_first: Machine) -> None:

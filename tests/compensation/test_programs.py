@@ -61,7 +61,9 @@ def test_regular_cancels_the_linear_error_and_leaves_an_angular_residual(reports
     eav = np.abs(angular[:, 0])
     assert eav.max() > 15.0 and eav[b == 0.0][0] == pytest.approx(7.0, abs=0.1)
     assert np.all(eav[np.abs(b) < 1.5] > 5.0)  # Table 5-3's points, all within 1.5°
-    assert all(p["flag"] == "uncompensable" for p in points)
+    # What the regular mode leaves, the machine could remove but at b = 0.
+    assert [p["flag"] for p in points if p["flag"] != "compensable"] == ["uncompensable"]
+    assert next(p for p in points if p["flag"] == "uncompensable")["nominal"]["B"] == 0.0
 
 
 def test_optimised_cancels_every_relevant_component_but_eav_at_b_0(reports) -> None:

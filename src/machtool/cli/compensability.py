@@ -125,7 +125,7 @@ def run_compensability(args: argparse.Namespace) -> int:
         return 0
     print(f"machtool compensability: {machine.description.file}, {describe(strategy)}")
     header = (f"{'axes':<34} {'R_linear':>10} {'R_angular':>10} {'lambda':>8} "
-              f"{'|corr| mm':>10} {'|corr| deg':>10} {'max resid':>10}  flag")
+              f"{'|corr| mm':>10} {'|corr| deg':>10} {'resid µm':>10} {'resid µrad':>10}  flag")
     print(header)
     for p in points:
         axes = " ".join(f"{n}{v:g}" for n, v in p["axes"].items())
@@ -134,9 +134,11 @@ def run_compensability(args: argparse.Namespace) -> int:
                                                strict=True) if not r)
         rotary = sum(abs(v) for n, v, r in zip(names, corr.values(), machine.rotary,
                                                strict=True) if r)
-        worst = max(abs(v) for v in p["residual"].values())
+        lengths = [abs(v) for k, v in p["residual"].items() if k in ("EXV", "EYV", "EZV")]
+        angles = [abs(v) for k, v in p["residual"].items() if k not in ("EXV", "EYV", "EZV")]
         rl = "inf" if p["R_linear"] is None else f"{p['R_linear']:.4g}"
         ra = "inf" if p["R_angular"] is None else f"{p['R_angular']:.4g}"
         print(f"{axes:<34} {rl:>10} {ra:>10} {p['lambda']:>8.3g} {linear:>10.4g} "
-              f"{rotary:>10.4g} {worst:>10.4g}  {p['flag']}")
+              f"{rotary:>10.4g} {max(lengths, default=0.0):>10.4g} "
+              f"{max(angles, default=0.0):>10.4g}  {p['flag']}")
     return 0

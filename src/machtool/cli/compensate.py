@@ -32,10 +32,9 @@ from machtool.cli.modes import (
     add_relevance_arguments,
     criteria_of,
     describe,
-    relevance_of,
+    judging_strategy,
     strategy_of,
 )
-from machtool.compensation import RegularCompensation
 from machtool.ephemeral import (
     EphemeralOptions,
     MachineSet,
@@ -376,7 +375,7 @@ def run_verify(args: argparse.Namespace) -> int:
     compensated = check_program_file(args.compensated, "--compensated")
     try:
         result = verify_program(machines, original, compensated, _options(
-            args, compensation=RegularCompensation(relevance_of(args))))
+            args, compensation=judging_strategy(args)))
     except ProgramMismatchError as error:
         if args.json:
             json.dump({"passed": False, "mismatch": error_document(error)}, sys.stdout,

@@ -73,6 +73,12 @@ def _bounds(text: str) -> dict[str, float]:
     return bounds
 
 
+def _damping(text: str) -> Damping | str:
+    """``--damping``: a :class:`Damping`, or :data:`OFF` (kept apart from "not given")."""
+    damping = parse_damping(text)
+    return OFF if damping is None else damping
+
+
 def _ratio_band(text: str) -> tuple[float, float]:
     low, sep, high = text.partition(":")
     try:
@@ -101,7 +107,7 @@ def add_mode_arguments(parser: argparse.ArgumentParser, *, damping_default: str)
     parser.add_argument("--cone-axis", type=_typed(_cone_axis), metavar='"I J K"',
                         help="cone axis in the workpiece frame (flank-cone's feature frame, "
                              "Eq. 5-21..5-25)")
-    parser.add_argument("--damping", type=_typed(parse_damping), default=None,
+    parser.add_argument("--damping", type=_typed(_damping), default=None,
                         metavar="off|auto|SIGMA",
                         help="damping near singularities: off, auto (threshold 0.01 on the "
                              "smallest singular value of W F H J), or a threshold SIGMA > 0 "
@@ -131,6 +137,20 @@ def add_relevance_arguments(parser: argparse.ArgumentParser) -> None:
                         help="judge these components only, e.g. EZV,EAV,EBV")
     parser.add_argument("--cone-axis", type=_typed(_cone_axis), metavar='"I J K"',
                         help="cone axis in the workpiece frame, for --process flank-cone")
+    parser.add_argument("--damping", type=_typed(_damping), default=None,
+                        metavar="off|auto|SIGMA",
+                        help="the damping the program was compensated with: relevant "
+                             "directions whose singular value is below its threshold are not "
+                             "judged (default auto, 0.01; off: only exact rank loss)")
+
+
+def judging_strategy(args: argparse.Namespace) -> CompensationStrategy:
+    """What ``verify`` judges: the relevance, and the damping threshold under which a relevant
+    direction counts as uncompensable (regular: the default threshold)."""
+    relevance = relevance_of(args)
+    if args.damping is None:
+        return RegularCompensation(relevance)
+    return OptimisedCompensation(relevance, damping=damping_of(args, OFF))
 
 
 def relevance_of(args: argparse.Namespace) -> Relevance:
@@ -182,12 +202,20 @@ def strategy_of(args: argparse.Namespace, description: MachineDescription
                 raise MachtoolError(f"{option} needs --mode optimised (the regular "
                                     "compensation is neither damped nor bounded)")
         return RegularCompensation(relevance)
-    damping = args.damping if args.damping is not None else (
-        Damping() if args.damping_default == AUTO else None)
+    damping = damping_of(args, args.damping_default)
     return OptimisedCompensation(
         relevance, damping=damping,
         bounds=_si_bounds(args.bound or {}, description), no_reversal=args.no_reversal,
         solver=args.solver)
+
+
+def damping_of(args: argparse.Namespace, default: str) -> Damping | None:
+    """The damping ``--damping`` chooses, or the command's ``default`` (``auto`` / ``off``)."""
+    chosen = args.damping
+    if chosen is None:
+        chosen = AUTO if default == AUTO else OFF
+        return Damping() if chosen == AUTO else None
+    return None if chosen == OFF else chosen
 
 
 def criteria_of(args: argparse.Namespace) -> Criteria:
@@ -207,7 +235,8 @@ def describe(strategy: CompensationStrategy) -> str:
     damping = strategy.damping
     text += ", damping " + ("off" if damping is None else f"threshold {damping.threshold:g}")
     if strategy.bounds:
-        text += ", bounds " + ",".join(f"{k}" for k in strategy.bounds)
+        text += ", bounds |Δ| ≤ " + ", ".join(f"{k} {v:g}" for k, v in strategy.bounds.items()) \
+            + " (m, rad)"
     if strategy.no_reversal:
         text += ", no reversal"
     return text

@@ -12,11 +12,18 @@ Per point, after a compensation (regular or optimised):
 - the relevant components of the twist before and after, in the feature frame (Eq. 5-10), and
   the irrelevant ones (which may grow after an optimised compensation, chapter 6);
 - the damping factor λ the least squares used;
-- a flag: ``uncompensable`` when a relevant residual stays above the tolerance (e.g. EAV at
-  b = 0: the machine cannot turn the tool about that axis; the point is reported, its error
-  left alone), else ``incommensurate`` when a ratio leaves the band (corrective moves out of
-  proportion with the error, near a singularity, or too small for the control), else
-  ``compensable``.
+- a flag: ``uncompensable`` when a relevant residual stays above the tolerance where the machine
+  cannot produce it: the relevant Jacobian ``F H J`` at the point is near-singular (its
+  smallest singular value below :attr:`Criteria.singular_threshold`, or the damping acted),
+  or where a bound or the no-reversal constraint held the correction back (e.g. EAV at b = 0:
+  no axis turns the tool about that axis; the point is reported, its error left alone); else ``incommensurate`` when a ratio leaves the band (corrective moves out of
+  proportion with the error, near a singularity, or too small for the control); else
+  ``compensable``: the machine can cancel every relevant component there (a regular
+  compensation judged on a process's components may still leave some; the residuals say how
+  much). With more relevant components than axes (all six on a five-axis machine) the
+  combination no axis can produce anywhere (the rotation about the normal to both rotary axes)
+  is left by any least squares; it is reported as a residual, and not flagged: it is no
+  singularity of the point.
 """
 
 from __future__ import annotations
@@ -27,6 +34,7 @@ from enum import Enum
 
 import numpy as np
 
+from machtool.compensation.damping import DEFAULT_THRESHOLD
 from machtool.compensation.regular import CompensationResult
 from machtool.compensation.relevance import Relevance, ToolFrame, feature_twists
 from machtool.exceptions import InvalidOptionError
@@ -58,11 +66,14 @@ class Criteria:
             is incommensurate (default 0 to 25: the thesis's worst commensurate point, near
             b = 0 on the curved slot, had 14, Fig. 5-11; its undamped corrections grow
             without bound at b = 0, Fig. 5-3, 5-4).
+        singular_threshold: Smallest singular value of ``F H J`` under which a relevant
+            residual is the machine's, not the compensation's (the damping's default ε).
     """
 
     tolerance_length: float = 1e-8
     tolerance_angle: float = 1e-8
     ratio_band: tuple[float, float] = (0.0, 25.0)
+    singular_threshold: float = DEFAULT_THRESHOLD
 
     def __post_init__(self) -> None:
         for name in ("tolerance_length", "tolerance_angle"):
@@ -122,6 +133,16 @@ def _ratio(numerator: np.ndarray, denominator: np.ndarray) -> np.ndarray:
     return np.where(numerator == 0, 0.0, np.where(denominator == 0, np.inf, ratio))
 
 
+def _near_singular(machine: Machine, Q0: np.ndarray, relevance: Relevance,
+                   threshold: float) -> np.ndarray:
+    """Whether ``F H J`` at programmed commands ``Q0`` [m, rad] has a singular value below
+    ``threshold`` (of its min(m, n) ones), (N,)."""
+    J = machine.axis_jacobians(Q0)
+    H = relevance.projections(machine.desired_cutter_locations(Q0))
+    A = (H @ J)[:, relevance.indices, :]
+    return np.linalg.svd(A, compute_uv=False)[:, -1] < threshold
+
+
 def assess(machine: Machine, result: CompensationResult, relevance: Relevance,
            dcl: DesiredCutterLocations | None = None, criteria: Criteria | None = None
            ) -> Compensability:
@@ -154,7 +175,12 @@ def assess(machine: Machine, result: CompensationResult, relevance: Relevance,
     r_angular = _ratio(rotary_norm, np.abs(result.before[:, 3:]).sum(axis=1))
     low, high = criteria.ratio_band
     outside = ((r_linear < low) | (r_linear > high) | (r_angular < low) | (r_angular > high))
-    uncompensable = np.any(np.abs(after[:, relevant]) > tolerance, axis=1)
+    left = np.any(np.abs(after[:, relevant]) > tolerance, axis=1)
+    uncompensable = left & ((np.asarray(result.damping) > 0) | np.asarray(result.constrained))
+    rows = np.flatnonzero(left & ~uncompensable)
+    if rows.size and not relevance.is_everything:
+        uncompensable[rows] = _near_singular(machine, result.nominal[rows], relevance,
+                                             criteria.singular_threshold)
     flags = np.where(uncompensable, FLAGS.index(Flag.UNCOMPENSABLE),
                      np.where(outside, FLAGS.index(Flag.INCOMMENSURATE),
                               FLAGS.index(Flag.COMPENSABLE)))

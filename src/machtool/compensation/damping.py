@@ -15,8 +15,8 @@ derivative vanishes at ε too) and exactly zero away from singularities, where t
 compensation is the undamped one. Only the near-singular directions are damped (Maciejewski &
 Klein's numerical filtering): with one near-singular direction, as at the B = 0 pole, the term
 is ``λ(q)² ‖D Δ‖²`` with ``D = v_min v_minᵀ``, and every other relevant component is still
-cancelled exactly. In that direction the correction is at most what it would be at σ = ε,
-``|τ|/ε``, instead of ``|τ|/σ``.
+cancelled exactly. In that direction the correction is ``σ |τ| / (σ² + λ²)``: at most
+1.07 ``|τ|/ε`` (at σ ≈ 0.88 ε, with λ_max = ε), instead of ``|τ|/σ``.
 
 Units: the problem is posed in µm and µrad (``Δ`` and the twist), where ``A`` has the same
 numbers as in m and rad (m/m, m/rad); σ and ε are in those units (mm/mm, mm/mrad, µm/µrad are

@@ -34,6 +34,7 @@ from dataclasses import dataclass, field
 from typing import ClassVar
 
 import numpy as np
+import qpsolvers
 
 from machtool.compensation import qp
 from machtool.compensation.damping import Damping
@@ -263,8 +264,11 @@ class OptimisedCompensation:
             problem = qp.build_problem(A, points.L[p], b, lo * SCALE, hi * SCALE)
             solution = qp.solve(problem, self.solver)
             if not solution.found or solution.x is None:
+                others = [s for s in qpsolvers.available_solvers if s != self.solver]
+                hint = ("another --solver (" + ", ".join(others) + "), or " if others
+                        else "") + "looser --bound, or no --no-reversal"
                 raise CompensationError(None, f"the QP solver {self.solver} found no solution",
-                                        "another --solver, or looser --bound", point=p)
+                                        hint, point=p)
             proposal = np.clip(solution.x, lo * SCALE, hi * SCALE)
             step = (proposal - y) / SCALE
             points.after[p] = tau[0]

@@ -33,7 +33,10 @@ from machtool.exceptions import InvalidOptionError
 NULL_RTOL = 1e-12
 #: OSQP settings: the problem is in µm and µrad, corrections ~100: polish gives the active
 #: set's exact solution.
-OSQP_SETTINGS = {"polishing": True, "max_iter": 10_000, "verbose": False}
+OSQP_SETTINGS = {"polishing": True, "max_iter": 10_000, "verbose": False,
+                 # The curvature of a damped direction is σ² + λ², down to 1e-5: at OSQP's
+                 # default 1e-4 it called such strictly convex problems "dual infeasible".
+                 "eps_dual_inf": 1e-14, "eps_prim_inf": 1e-14}
 #: OSQP's tolerances, tried in turn until it reports a solution: the tightest gives the closed
 #: form's answer to 1e-8 µm where no bound is active (no active set to polish); some problems
 #: end "solved inaccurate" there (seen in the benchmark, one point in 20,000) and are solved
