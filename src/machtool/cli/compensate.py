@@ -280,7 +280,7 @@ def _print_compensability(options: EphemeralOptions, judged: dict | None) -> Non
               f"{r['before']['angle']:.4g} µrad; after {r['after']['length']:.4g} µm, "
               f"{r['after']['angle']:.4g} µrad")
     flags = judged["flags"]
-    print(f"  points          {flags['compensable']} compensable, {flags['uncompensable']} "
+    print(f"  flags           {flags['compensable']} compensable, {flags['uncompensable']} "
           f"uncompensable, {flags['incommensurate']} incommensurate"
           f" (max damping λ {judged['max_lambda']:.3g})")
     for flag, lines in judged["flagged_lines"].items():
