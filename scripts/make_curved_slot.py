@@ -16,7 +16,7 @@ program; this one is made to the same plan (the numbers are this script's choice
 - safe approach and retract along the tool axis (20 mm), feed 600 mm/min.
 
 Usage: ``python scripts/make_curved_slot.py [OUTPUT]`` (default: the bundled file). The
-test ``tests/compensation/test_programs.py`` checks that the bundled file is this output.
+test ``tests/compensation/test_optimised_programs.py`` checks that the bundled file is this output.
 """
 
 from __future__ import annotations

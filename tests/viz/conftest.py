@@ -12,7 +12,16 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
-from viz_support import CHROMEDRIVER, CHROMIUM, CHROMIUM_FLAGS, ERRORS, MACHINES, REPO
+from viz_support import (
+    CHROMEDRIVER,
+    CHROMIUM,
+    CHROMIUM_FLAGS,
+    ERRORS,
+    MACHINES,
+    REPO,
+    REQUIRE_BROWSER,
+    browser_required,
+)
 
 from machtool.errors.io import load_error_file
 from machtool.machine import Machine
@@ -40,12 +49,13 @@ def _missing_browser() -> str | None:
 
 @pytest.fixture(scope="session")
 def browser() -> Iterator[object]:
-    """A headless Chromium session (Selenium). Skipped without Chromium, unless ``CI`` is set:
-    under CI a missing browser fails."""
+    """A headless Chromium session (Selenium). Skipped without Chromium, unless
+    ``MACHTOOL_REQUIRE_BROWSER=1`` (as ``.ci/run`` sets it): then a missing browser fails.
+    (Not ``CI``: Hypothesis reads that one and changes how every property test runs.)"""
     reason = _missing_browser()
     if reason is not None:
-        if os.environ.get("CI"):
-            pytest.fail(f"CI: {reason}")
+        if browser_required():
+            pytest.fail(f"{REQUIRE_BROWSER}=1: {reason}")
         pytest.skip(reason)
     os.environ["SE_OFFLINE"] = "true"  # never let Selenium Manager download anything
     from selenium import webdriver

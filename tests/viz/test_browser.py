@@ -14,6 +14,7 @@ import socket
 import subprocess
 import sys
 import time
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -52,22 +53,52 @@ def _check_vectors(scene: dict, field, magnify: float, placement: np.ndarray) ->
                                atol=1e-6)
 
 
-def _check_canvas(driver, artifact: Path, hide: str) -> None:
-    """Screenshot; not blank; hiding the machine changes it (both kept: ``NAME.png``,
-    ``NAME-hidden.png``)."""
+#: meshcat path of everything machtool draws (hidden: the page as an empty scene renders).
+EVERYTHING = "meshcat/machtool"
+
+
+def _shot(driver, artifact: Path | None = None, hidden: Sequence[str] = ()) -> np.ndarray:
+    """A screenshot's pixels, with the nodes ``hidden`` hidden meanwhile; kept as ``artifact``."""
+    for node in hidden:
+        driver.execute_script(f"machtoolLayer({node!r}.split('/'), false)")
     time.sleep(0.5)
-    shot = driver.get_screenshot_as_png()
-    artifact.write_bytes(shot)
-    pixels = png_pixels(shot)
-    colours = np.unique(pixels.reshape(-1, 3), axis=0).shape[0]
-    assert colours > 200, f"canvas looks blank: {colours} colours"
-    driver.execute_script(f"machtoolLayer({hide!r}.split('/'), false)")
-    time.sleep(0.5)
-    hidden = driver.get_screenshot_as_png()
-    artifact.with_name(f"{artifact.stem}-hidden.png").write_bytes(hidden)
-    changed = np.any(png_pixels(hidden) != pixels, axis=2).mean()
-    driver.execute_script(f"machtoolLayer({hide!r}.split('/'), true)")
-    assert changed > 0.01, f"hiding the machine changed only {changed:.2%} of the pixels"
+    png = driver.get_screenshot_as_png()
+    for node in hidden:
+        driver.execute_script(f"machtoolLayer({node!r}.split('/'), true)")
+    if artifact is not None:
+        artifact.write_bytes(png)
+    return png_pixels(png)
+
+
+def _changed(first: np.ndarray, second: np.ndarray) -> float:
+    """Fraction of the pixels that differ."""
+    return float(np.any(first != second, axis=2).mean())
+
+
+def _check_canvas(driver, artifact: Path,
+                  hide: Sequence[tuple[tuple[str, ...], str, float]] = ()) -> None:
+    """Screenshot (kept as ``NAME.png``); not blank: it differs from the same page with
+    everything machtool draws hidden (``NAME-empty.png``) in more than 2 % of its pixels, so
+    the legend and the controls (the same in both) do not count. Then for each
+    ``(behind, node, fraction)`` of ``hide``: with the nodes ``behind`` hidden, hiding ``node``
+    too changes more than ``fraction`` of the pixels (``NAME-hidden-K.png``)."""
+    pixels = _shot(driver, artifact)
+    empty = _shot(driver, artifact.with_name(f"{artifact.stem}-empty.png"), [EVERYTHING])
+    drawn = _changed(pixels, empty)
+    assert drawn > 0.02, f"canvas looks blank: the scene differs from an empty one in {drawn:.3%}"
+    for k, (behind, node, minimum) in enumerate(hide):
+        shown = _shot(driver, None, behind) if behind else pixels
+        hidden = _shot(driver, artifact.with_name(f"{artifact.stem}-hidden-{k}.png"),
+                       [*behind, node])
+        changed = _changed(shown, hidden)
+        assert changed > minimum, f"hiding {node} changed only {changed:.3%} of the pixels"
+
+
+MACHINE_NODE = "meshcat/machtool/main/machine"
+#: What hiding must change (fraction of the pixels): the machine; the errors before
+#: compensation (with the machine hidden: the slot's points are inside the stock block).
+HIDE = (((), MACHINE_NODE, 0.01),
+        ((MACHINE_NODE,), "meshcat/machtool/main/workpiece/errors/before", 0.0002))
 
 
 PLACEMENT_JS = """
@@ -123,8 +154,26 @@ def test_static_page_in_chromium(browser, machine, artifacts, tmp_path) -> None:
     assert scene["vectorObjects"] == 2  # before and after compensation
     _check_vectors(scene, before, 200.0, placement)
     _check_vectors(wait_for_scene(browser, "after"), after, 200.0, placement)
-    _check_canvas(browser, artifacts / "viewer-static.png", "meshcat/machtool/main/machine")
+    _check_canvas(browser, artifacts / "viewer-static.png", HIDE)
     _check_animation_and_layers(browser, machine)
+
+
+def test_blank_canvas_is_caught(browser, artifacts, tmp_path) -> None:
+    """The canvas check fails on a page whose scene renders nothing (as with WebGL off): the
+    legend and the controls alone are not a drawing."""
+    from machtool.cli.main import main
+
+    page = tmp_path / "grid.html"
+    assert main(["view", "hu40t", "--errors", str(ERRORS), "--grid", "2", "--html",
+                 str(page)]) == 0
+    browser.get(page.as_uri())
+    wait_for_scene(browser)
+    browser.execute_script(f"machtoolLayer({EVERYTHING!r}.split('/'), false)")
+    try:
+        with pytest.raises(AssertionError, match="canvas looks blank"):
+            _check_canvas(browser, artifacts / "viewer-blank.png")
+    finally:
+        browser.get("about:blank")
 
 
 def _listening(pid: int) -> list[tuple[str, int]]:
@@ -194,7 +243,7 @@ def test_live_server_in_chromium_and_ctrl_c(browser, machine, artifacts) -> None
         assert scene["vectorObjects"] == 2
         _check_vectors(scene, before, 200.0, placement)
         _check_vectors(wait_for_scene(browser, "after"), after, 200.0, placement)
-        _check_canvas(browser, artifacts / "viewer-live.png", "meshcat/machtool/main/machine")
+        _check_canvas(browser, artifacts / "viewer-live.png", HIDE)
         _check_animation_and_layers(browser, machine)
         process.send_signal(signal.SIGINT)  # the browser still connected
         _, err = process.communicate(timeout=30)

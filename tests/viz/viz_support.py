@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[2]
@@ -15,6 +16,15 @@ CHROMIUM_FLAGS = ("--headless", "--no-sandbox", "--disable-gpu", "--disable-quic
                   "--no-first-run", "--disable-background-networking",
                   "--disable-component-update", "--disable-sync", "--enable-unsafe-swiftshader",
                   "--use-angle=swiftshader", "--window-size=1000,700")
+
+#: The variable that makes a missing browser a failure rather than a skip.
+REQUIRE_BROWSER = "MACHTOOL_REQUIRE_BROWSER"
+
+
+def browser_required() -> bool:
+    """Whether ``MACHTOOL_REQUIRE_BROWSER`` is set to 1 (or true, yes)."""
+    return os.environ.get(REQUIRE_BROWSER, "").strip().lower() in {"1", "true", "yes"}
+
 
 #: meshcat path of the error vectors of a layer.
 VECTORS = "meshcat/machtool/main/workpiece/errors/{layer}/vectors"

@@ -13,16 +13,23 @@ from machtool.atomic import AtomicFiles, check_outputs
 from machtool.cli.common import (
     add_machine_arguments,
     check_program_file,
+    errors_disabled,
     integer,
-    load_machine,
+    load_errors,
+    load_machine_description,
     number,
     program_to_si,
     read_axis_words,
     warn_outside_limits,
+    xacro_arguments,
 )
+from machtool.exceptions import MachtoolError
 from machtool.machine import Machine
+from machtool.machine.description import MachineDescription
+from machtool.units import MM_PER_M
+from machtool.viz.field import MAX_MAGNIFY
 
-_MAGNIFY = number("a finite factor > 0", above=0.0)
+_MAGNIFY = number(f"a factor > 0 and <= {MAX_MAGNIFY:g}", above=0.0, maximum=MAX_MAGNIFY)
 
 
 def _add_scene_arguments(parser: argparse.ArgumentParser) -> None:
@@ -84,9 +91,35 @@ def _grid(machine: Machine, args: argparse.Namespace) -> np.ndarray:
     return grid_commands(machine, args.grid, None if q is None else q[machine.rotary])
 
 
-def _inputs(args: argparse.Namespace) -> dict[str, str | None]:
-    errors = args.errors if args.errors and args.errors.strip().lower() != "none" else None
-    return {"--gcode": args.gcode, "--errors": errors}
+def _input_files(args: argparse.Namespace, description: MachineDescription
+                 ) -> dict[str, str | os.PathLike[str] | None]:
+    """Every file a ``view``/``plot-errors`` run reads, by the option that names it (none may
+    be an output), as ``machtool compensate`` lists them."""
+    files: dict[str, str | os.PathLike[str] | None] = {"--gcode": args.gcode}
+    if args.errors is None:
+        files["the machine's default_errors"] = description.default_errors
+    elif not errors_disabled(args.errors):
+        files["--errors"] = args.errors
+    files["the machine file"] = description.file
+    return files
+
+
+def _load_checked(args: argparse.Namespace, outputs: dict[str, str | None]) -> Machine:
+    """The machine of the arguments, its outputs checked against every input first.
+
+    The machine description is loaded first, so that the machine file and its default error
+    file are known inputs; the outputs are checked before the errors are loaded or anything is
+    drawn or written.
+
+    Raises:
+        OutputFileError: If an output is an input (or another output), or cannot be written.
+    """
+    name = args.machine_option or args.machine
+    tool_length = None if args.tool_length is None else args.tool_length / MM_PER_M
+    description = load_machine_description(name, tool_length=tool_length,
+                                           xacro_args=xacro_arguments(args))
+    check_outputs(_input_files(args, description), outputs)
+    return Machine(description, load_errors(args, description))
 
 
 def _program(machine: Machine, args: argparse.Namespace):
@@ -130,9 +163,10 @@ def run_view(args: argparse.Namespace) -> int:
     from machtool.viz.server import LoopbackServer
     from machtool.viz.viewer import Viewer
 
-    if args.html:
-        check_outputs(_inputs(args), {"--html": args.html})
-    machine = load_machine(args)
+    if args.html and args.port is not None:
+        raise MachtoolError(f"--port {args.port} with --html: a static page is not served "
+                            "(give one or the other)")
+    machine = _load_checked(args, {"--html": args.html})
     options = {"magnify": args.magnify, "angle_magnify": args.magnify_angle}
     if args.html:
         viewer = Viewer(machine, **options)
@@ -161,8 +195,7 @@ def run_plot(args: argparse.Namespace) -> int:
     from machtool.viz.field import densify, error_field
     from machtool.viz.plots import plot_errors
 
-    check_outputs(_inputs(args), {"-o": args.output})
-    machine = load_machine(args)
+    machine = _load_checked(args, {"-o": args.output})
     if args.gcode:
         Q, indices = _program(machine, args)
         field = error_field(machine, Q[indices])

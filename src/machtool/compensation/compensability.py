@@ -16,8 +16,9 @@ Per point, after a compensation (regular or optimised):
   cannot produce it: the relevant Jacobian ``F H J`` at the point is near-singular (its
   smallest singular value below :attr:`Criteria.singular_threshold`, or the damping acted),
   or where a bound or the no-reversal constraint held the correction back (e.g. EAV at b = 0:
-  no axis turns the tool about that axis; the point is reported, its error left alone); else ``incommensurate`` when a ratio leaves the band (corrective moves out of
-  proportion with the error, near a singularity, or too small for the control); else
+  no axis turns the tool about that axis; the point is reported, its error left alone);
+  else ``incommensurate`` when a ratio leaves the band (corrective moves out of proportion
+  with the error, near a singularity, or too small for the control); else
   ``compensable``: the machine can cancel every relevant component there (a regular
   compensation judged on a process's components may still leave some; the residuals say how
   much). With more relevant components than axes (all six on a five-axis machine) the

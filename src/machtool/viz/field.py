@@ -14,6 +14,8 @@ No meshcat, no matplotlib here.
 
 from __future__ import annotations
 
+import logging
+import math
 import os
 from dataclasses import dataclass
 from functools import cached_property
@@ -22,12 +24,40 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
+from machtool.exceptions import InvalidOptionError
 from machtool.gcode import BlockKind, ProgramReader, ReaderOptions
 from machtool.machine import Machine
 from machtool.units import DEG_PER_RAD, MM_PER_M
 
+logger = logging.getLogger(__name__)
+
 #: The frames a field can be expressed in.
 FRAMES = ("workpiece", "foundation")
+#: Largest magnification of drawn errors [-]: beyond, a 1 µm error is drawn over a metre long,
+#: and a huge factor (1e308) overflows to infinite vertices.
+MAX_MAGNIFY = 1e6
+
+
+def check_magnify(name: str, value: float) -> float:
+    """A magnification factor, checked: finite, ``0 < value <= MAX_MAGNIFY``.
+
+    Args:
+        name: The option or argument, for the message (e.g. ``"magnify"``).
+        value: The factor [-].
+
+    Returns:
+        The factor as a float.
+
+    Raises:
+        InvalidOptionError: For NaN, ±inf, a value <= 0 or above :data:`MAX_MAGNIFY`.
+    """
+    try:
+        factor = float(value)
+    except (TypeError, ValueError):
+        raise InvalidOptionError(name, value, f"a number > 0 and <= {MAX_MAGNIFY:g}") from None
+    if not (math.isfinite(factor) and 0.0 < factor <= MAX_MAGNIFY):
+        raise InvalidOptionError(name, value, f"a finite number > 0 and <= {MAX_MAGNIFY:g}")
+    return factor
 
 
 @dataclass(frozen=True)
@@ -200,7 +230,8 @@ def read_program(machine: Machine, path: str | os.PathLike[str],
     """Read the motion points of a G-code program (SPEC §6 reader).
 
     The program is read in machine axes (not a TCP program); tool lengths of G43 H words are
-    not applied: the machine's tool length is the one drawn.
+    not applied: the machine's tool length is the one drawn, and a warning (logging) says so,
+    naming the H numbers and the first line.
 
     Args:
         machine: The machine (its axis letters).
@@ -215,6 +246,7 @@ def read_program(machine: Machine, path: str | os.PathLike[str],
     """
     points: list[tuple[float, ...]] = []
     lines: list[int] = []
+    tools: dict[int, int] = {}  # H number -> first line of a move under it
     with open(path, encoding="utf-8", errors="surrogateescape", newline="") as stream:
         reader = ProgramReader(stream, axes=machine.axis_names, file=os.fspath(path),
                                options=options)
@@ -222,6 +254,15 @@ def read_program(machine: Machine, path: str | os.PathLike[str],
             if block.kind is BlockKind.MOTION:
                 points.extend(block.points)
                 lines.extend([block.line] * len(block.points))
+                if block.tool is not None:
+                    tools.setdefault(block.tool, block.line)
+    if tools:
+        length = machine.description.tool_length
+        logger.warning(
+            "%s: G43 tool-length offsets (%s, from line %d) are not applied: the errors are "
+            "taken with the machine's tool length (%s)", path,
+            ", ".join(f"H{h}" for h in sorted(tools)), min(tools.values()),
+            "as its file gives it" if length is None else f"{length * MM_PER_M:g} mm")
     given = np.array(points, dtype=float).reshape(-1, machine.n_axes)
     commands = np.where(machine.rotary, given / DEG_PER_RAD, given / MM_PER_M)
     return ProgramPoints(Path(path), commands, np.array(lines, dtype=int))

@@ -15,11 +15,12 @@ from dataclasses import dataclass
 
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.colors import Normalize
 from matplotlib.figure import Figure
 from matplotlib.gridspec import GridSpec
 
 from machtool.units import MM_PER_M, UM_PER_M, URAD_PER_RAD
-from machtool.viz.field import ErrorField
+from machtool.viz.field import ErrorField, check_magnify
 from machtool.volumetric import TWIST_NAMES
 
 #: The planes: (title, horizontal axis index, vertical axis index).
@@ -36,24 +37,31 @@ class ErrorPlot:
         vectors: The magnified vectors in that frame [mm], (N, 3) (``magnify × (EXV, EYV,
             EZV)`` expressed there).
         magnify: The magnification [-].
+        color_range: The magnitudes of the colour bar's ends [µm]: 0 and the largest
+            magnitude (as the viewer's legend).
     """
 
     png: bytes
     positions: np.ndarray
     vectors: np.ndarray
     magnify: float
+    color_range: tuple[float, float] = (0.0, 0.0)
 
 
 def _planes(figure: Figure, grid: GridSpec, positions: np.ndarray, vectors: np.ndarray,
             magnitudes: np.ndarray, path: np.ndarray | None, magnify: float, frame: str
-            ) -> None:
+            ) -> Normalize:
+    """The three planes' quiver plots and the colour bar [mm, µm]; returns the colour scale."""
+    # 0 to the largest magnitude, as the viewer's legend (not min–max: a field of errors of
+    # 101.5–102.6 µm must not look like one of 0–100 %).
+    norm = Normalize(0.0, max(float(np.max(magnitudes, initial=0.0)), 1e-3))
     for k, (title, i, j) in enumerate(PLANES):
         ax = figure.add_subplot(grid[0, 2 * k:2 * k + 2])
         if path is not None:
             ax.plot(path[:, i], path[:, j], color="0.6", linewidth=0.8)
         arrows = ax.quiver(positions[:, i], positions[:, j], vectors[:, i], vectors[:, j],
                            magnitudes, angles="xy", scale_units="xy", scale=1.0,
-                           cmap="viridis", width=0.006)
+                           cmap="viridis", norm=norm, width=0.006)
         ax.plot(positions[:, i], positions[:, j], "k.", markersize=2)
         ax.set_title(f"{title} plane of {frame}, vectors ×{magnify:g}")
         ax.set_xlabel(f"{'XYZ'[i]} [mm]")
@@ -61,6 +69,7 @@ def _planes(figure: Figure, grid: GridSpec, positions: np.ndarray, vectors: np.n
         ax.set_aspect("equal", adjustable="datalim")
         if k == 2:
             figure.colorbar(arrows, ax=ax, label="|(EXV, EYV, EZV)| [µm]")
+    return norm
 
 
 def _components(figure: Figure, grid: GridSpec, field: ErrorField, xlabel: str) -> None:
@@ -79,7 +88,10 @@ def _components(figure: Figure, grid: GridSpec, field: ErrorField, xlabel: str) 
 def plot_errors(field: ErrorField, *, magnify: float = 200.0, path: np.ndarray | None = None,
                 title: str = "", xlabel: str = "point", frame: str = "workpiece",
                 dpi: int = 100) -> ErrorPlot:
-    """Plot an error field: the magnified vectors on the planes of F, the components along it.
+    """Plot an error field: the magnified vectors on the planes of a frame (default W), the
+    components along it.
+
+    The vectors are coloured by magnitude from 0 to the largest (as the viewer's legend).
 
     Args:
         field: The errors (:func:`machtool.viz.field.error_field`).
@@ -93,13 +105,19 @@ def plot_errors(field: ErrorField, *, magnify: float = 200.0, path: np.ndarray |
 
     Returns:
         The image and the plotted values.
+
+    Raises:
+        InvalidOptionError: For ``magnify`` not finite, <= 0 or above
+            :data:`~machtool.viz.field.MAX_MAGNIFY`.
+        ValueError: For a ``frame`` other than the two.
     """
+    magnify = check_magnify("magnify", magnify)
     positions = field.positions(frame) * MM_PER_M
     vectors = field.vectors(magnify, frame) * MM_PER_M
     figure = Figure(figsize=(15, 9), dpi=dpi, layout="constrained")
     FigureCanvasAgg(figure)
     grid = figure.add_gridspec(2, 6, height_ratios=(3, 2))
-    _planes(figure, grid, positions, vectors, field.magnitudes * UM_PER_M,
+    norm = _planes(figure, grid, positions, vectors, field.magnitudes * UM_PER_M,
             None if path is None else np.asarray(path) * MM_PER_M, magnify,
             "W" if frame == "workpiece" else "F")
     _components(figure, grid, field, xlabel)
@@ -108,4 +126,4 @@ def plot_errors(field: ErrorField, *, magnify: float = 200.0, path: np.ndarray |
     buffer = io.BytesIO()
     figure.savefig(buffer, format="png", dpi=dpi, metadata={"Software": None})
     return ErrorPlot(png=buffer.getvalue(), positions=positions, vectors=vectors,
-                     magnify=float(magnify))
+                     magnify=float(magnify), color_range=(float(norm.vmin), float(norm.vmax)))

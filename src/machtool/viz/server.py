@@ -15,9 +15,11 @@ import threading
 from collections.abc import Callable
 from typing import Any
 
+import tornado.httpserver
+import tornado.netutil
 import tornado.web
 
-from machtool.exceptions import MachtoolError
+from machtool.exceptions import InvalidOptionError, MachtoolError
 from machtool.viz._meshcat import meshcat
 from machtool.viz.window import VIEWER_ROOT
 
@@ -46,11 +48,17 @@ class _LoopbackApplication(tornado.web.Application):
     """A tornado application whose ``listen`` binds the loopback address only."""
 
     http_server: Any = None
+    #: The port listened on (the one the system chose for port 0).
+    port: int | None = None
 
     def listen(self, port: int, address: str | None = None, **kwargs: Any) -> Any:
-        """Listen on ``127.0.0.1:port`` whatever address is asked for."""
-        self.http_server = super().listen(port, address=LOOPBACK, **kwargs)
-        return self.http_server
+        """Listen on ``127.0.0.1:port`` whatever address is asked for (0: a free port)."""
+        sockets = tornado.netutil.bind_sockets(port, address=LOOPBACK)
+        server = tornado.httpserver.HTTPServer(self, **kwargs)
+        server.add_sockets(sockets)
+        self.http_server = server
+        self.port = int(sockets[0].getsockname()[1])
+        return server
 
 
 class _PageHandler(tornado.web.RequestHandler):
@@ -70,7 +78,30 @@ class _Bridge(ZMQWebSocketBridge):
 
     def __init__(self, page: Callable[[], str], port: int | None) -> None:
         self._page = page
-        super().__init__(host=LOOPBACK, port=port)
+        self._zmq: list[Any] = []  # (socket, stream) of setup_zmq, to close on failure
+        started = False
+        try:
+            super().__init__(host=LOOPBACK, port=port)
+            started = True
+        finally:
+            if not started:  # the ZMQ socket is bound before the HTTP port is tried
+                self.close_zmq()
+        # meshcat reports the port asked for: report the one listened on (port 0).
+        self.fileserver_port = self.app.port
+        self.web_url = f"http://{LOOPBACK}:{self.fileserver_port}/static/"
+
+    def setup_zmq(self, url: str) -> Any:
+        """meshcat's ZMQ socket and stream, remembered so that a failure closes them."""
+        socket, stream, bound = super().setup_zmq(url)
+        self._zmq.append((socket, stream))
+        return socket, stream, bound
+
+    def close_zmq(self) -> None:
+        """Close the ZMQ stream and socket (idempotent)."""
+        while self._zmq:
+            socket, stream = self._zmq.pop()
+            stream.close()
+            socket.close(linger=0)
 
     def send_scene(self, websocket: Any) -> None:
         """Send the scene to a browser that connects, animations last.
@@ -107,17 +138,23 @@ class LoopbackServer:
     Args:
         page: Returns the HTML of the viewer page (called per request); default meshcat's
             viewer with an empty legend.
-        port: HTTP/websocket port; default the first free one from 7000 (as meshcat).
+        port: HTTP/websocket port, 1..65535, or 0 for one the system chooses (:attr:`port`
+            and :attr:`web_url` report it); default the first free one from 7000 (as meshcat).
         timeout: How long to wait for the server to start or stop [s].
 
     Raises:
-        ViewerServerError: If the server does not start.
+        InvalidOptionError: For a port outside 0..65535 (or not an integer).
+        ViewerServerError: If the server does not start (the port is in use, ...): with the
+            reason, and nothing left listening.
     """
 
     def __init__(self, page: Callable[[], str] | None = None, *, port: int | None = None,
                  timeout: float = 10.0) -> None:
         from machtool.viz.window import page_html
 
+        if port is not None and (isinstance(port, bool) or not isinstance(port, int)
+                                 or not 0 <= port <= 65535):
+            raise InvalidOptionError("port", port, "an integer 1..65535, or 0 for any free port")
         self._page = page if page is not None else (lambda: page_html({}, None))
         self._timeout = timeout
         self._ready = threading.Event()
@@ -140,7 +177,10 @@ class LoopbackServer:
         asyncio.set_event_loop(loop)
         try:
             self._bridge = _Bridge(lambda: self._page(), port)
-        except (OSError, RuntimeError, ValueError) as error:  # ports, zmq
+        # Hand any error of the start back to the caller's thread, which re-raises it as a
+        # ViewerServerError (meshcat raises a bare Exception when no port is free): an error
+        # escaping here would end the thread silently and the caller would only time out.
+        except Exception as error:  # re-raised in __init__
             self._error = error
             self._ready.set()
             loop.close()
@@ -149,8 +189,7 @@ class LoopbackServer:
         try:
             self._bridge.run()
         finally:
-            self._bridge.zmq_stream.close()
-            self._bridge.zmq_socket.close(linger=0)
+            self._bridge.close_zmq()
             loop.close()
 
     @property

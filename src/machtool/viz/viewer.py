@@ -31,7 +31,9 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
+from machtool.exceptions import MachineDescriptionError, MachtoolError
 from machtool.machine import Machine
+from machtool.machine.description import MachineDescription
 from machtool.units import UM_PER_M, URAD_PER_RAD
 from machtool.viz._meshcat import (
     Animation,
@@ -40,7 +42,7 @@ from machtool.viz._meshcat import (
     meshcat,
     mg,
 )
-from machtool.viz.field import ErrorField, densify, error_field, grid_commands
+from machtool.viz.field import ErrorField, check_magnify, densify, error_field, grid_commands
 from machtool.viz.server import LoopbackServer
 from machtool.viz.window import SceneWindow, page_html
 
@@ -51,6 +53,35 @@ _COLORMAP = np.array([[0.267, 0.005, 0.329], [0.229, 0.322, 0.546], [0.128, 0.56
                       [0.369, 0.789, 0.383], [0.993, 0.906, 0.144]])
 #: Layers of error vectors.
 LAYERS = ("before", "after")
+
+
+class ViewerStateError(MachtoolError):
+    """A drawing that the viewer's present scene cannot take (it would overlap or mislead).
+
+    Attributes:
+        reason: What was asked and why it is refused.
+    """
+
+    def __init__(self, reason: str) -> None:
+        self.reason = reason
+        super().__init__(f"viewer: {reason}")
+
+
+def _visual_model(model: pin.Model, description: MachineDescription) -> pin.GeometryModel:
+    """The visual geometry of the machine file (meshes found beside it).
+
+    Raises:
+        MachineDescriptionError: If Pinocchio cannot build it (a mesh file not found, a mesh
+            it cannot read), naming the machine file and Pinocchio's reason.
+    """
+    folder = os.path.dirname(os.path.abspath(description.file))
+    try:
+        return pin.buildGeomFromUrdfString(model, description.urdf, pin.GeometryType.VISUAL,
+                                           package_dirs=[folder])
+    except (ValueError, RuntimeError) as error:  # Pinocchio: a mesh not found or unreadable
+        raise MachineDescriptionError(
+            description.file, f"its <visual> geometry cannot be loaded: {error}",
+            f"mesh files relative to {folder} (or package:// URLs under it)") from error
 
 
 def colormap(values: np.ndarray) -> np.ndarray:
@@ -96,24 +127,30 @@ class Viewer:
         machine: The actual machine (errors and tool length); the nominal machine is drawn.
         server: A running :class:`LoopbackServer` to draw on live; None records the scene only
             (for :meth:`static_html` and :meth:`notebook`).
-        magnify: Magnification of the error vectors [-] (200 as Fig. 3-8).
-        angle_magnify: Magnification of the angular errors (tool-axis deviation) [-]; default
-            ``magnify``.
+        magnify: Magnification of the error vectors [-] (200 as Fig. 3-8), finite,
+            0 < magnify <= :data:`~machtool.viz.field.MAX_MAGNIFY` (1e6).
+        angle_magnify: Magnification of the angular errors (tool-axis deviation) [-], in the
+            same range; default ``magnify``.
         tool_axis_length: Length of the drawn tool axes [m].
         arrow_length: Length of the cones at the vectors' tips [m].
         max_arrows: Layers with more vectors get no cones (one mesh each), lines only.
         title: Page title; default the machine's file name.
+
+    Raises:
+        InvalidOptionError: For ``magnify`` or ``angle_magnify`` outside its range (NaN, ±inf,
+            <= 0, > 1e6).
+        MachineDescriptionError: If the machine's ``<visual>`` geometry cannot be loaded (a
+            mesh file not found), naming the machine file and the mesh.
     """
 
     def __init__(self, machine: Machine, *, server: LoopbackServer | None = None,
                  magnify: float = 200.0, angle_magnify: float | None = None,
                  tool_axis_length: float = 0.05, arrow_length: float = 0.004,
                  max_arrows: int = 1000, title: str | None = None) -> None:
-        if not (np.isfinite(magnify) and magnify > 0):
-            raise ValueError(f"magnify must be finite and > 0, not {magnify}")
+        self.magnify = check_magnify("magnify", magnify)
+        self.angle_magnify = check_magnify(
+            "angle_magnify", magnify if angle_magnify is None else angle_magnify)
         self.machine = machine
-        self.magnify = float(magnify)
-        self.angle_magnify = float(magnify if angle_magnify is None else angle_magnify)
         self.tool_axis_length = float(tool_axis_length)
         self.arrow_length = float(arrow_length)
         self.max_arrows = int(max_arrows)
@@ -122,11 +159,8 @@ class Viewer:
                        else SceneWindow())
         self.server = server
         self.vis = meshcat.Visualizer(window=self.window)
-        urdf = machine.description.urdf
-        self.model = pin.buildModelFromXML(urdf)
-        folder = os.path.dirname(os.path.abspath(machine.description.file))
-        self.visual_model = pin.buildGeomFromUrdfString(self.model, urdf, pin.GeometryType.VISUAL,
-                                                        package_dirs=[folder])
+        self.model = pin.buildModelFromXML(machine.description.urdf)
+        self.visual_model = _visual_model(self.model, machine.description)
         self.data = self.model.createData()
         self._axis_q = [(self.model.joints[self.model.getJointId(a)].idx_q,
                          self.model.joints[self.model.getJointId(a)].nq)
@@ -136,6 +170,7 @@ class Viewer:
             ("tool", machine.description.tool_frame))}
         self._scenes: dict[str, _Scene] = {}
         self._scale: float | None = None
+        self._mismatch = False  # draw_mismatch drew scenes first and second: no other scene
         self._objects: dict[str, dict[str, Any]] = {}
         self._layers: dict[str, str] = {}
         self._lock = threading.Lock()  # the live server's thread reads the summary
@@ -155,8 +190,16 @@ class Viewer:
         return full
 
     def scene(self, name: str = "main", offset: Sequence[float] = (0.0, 0.0, 0.0)) -> _Scene:
-        """The scene ``name`` (created at ``offset`` [m] in the viewer the first time)."""
+        """The scene ``name`` (created at ``offset`` [m] in the viewer the first time).
+
+        Raises:
+            ViewerStateError: For a new scene on a viewer showing a mismatch test.
+        """
         if name not in self._scenes:
+            if self._mismatch:
+                raise ViewerStateError(
+                    f"scene {name!r} on a viewer showing a mismatch test (scenes first, second):"
+                    " it would overlap them; draw it in a Viewer of its own")
             self._scenes[name] = _Scene(self, name, np.asarray(offset, dtype=float))
             self._draw_frames(self._scenes[name])
             label = "machine" if name == "main" else f"{name} machine"
@@ -244,8 +287,28 @@ class Viewer:
                                                          "count": points.shape[1]}
         return points.T
 
+    def _drawn_errors(self) -> list[str]:
+        """meshcat paths of the error layers drawn so far."""
+        with self._lock:
+            return [k for k, v in self._objects.items() if v["kind"] == "error_vectors"]
+
     def set_scale(self, scale: float) -> None:
-        """Fix the colour scale: the error magnitude drawn in the last colour [m]."""
+        """Fix the colour scale: the error magnitude drawn in the last colour [m].
+
+        Raises:
+            InvalidOptionError: Unless ``scale`` is finite and > 0.
+            ViewerStateError: After error vectors were drawn: their colours (and the legend)
+                follow the scale in use; set it before drawing, or use another viewer.
+        """
+        if not (np.isfinite(scale) and scale > 0):
+            from machtool.exceptions import InvalidOptionError
+
+            raise InvalidOptionError("scale", scale, "a finite magnitude > 0 [m]")
+        drawn = self._drawn_errors()
+        if drawn:
+            raise ViewerStateError(
+                f"set_scale({scale:g}) after error vectors were drawn ({drawn[0]}, ...) would "
+                "make the legend disagree with their colours: set it before drawing")
         self._scale = float(scale)
 
     def draw_errors(self, field: ErrorField, layer: str = "before", scene: str = "main"
@@ -365,7 +428,9 @@ class Viewer:
 
         Each half is a set of axis commands reaching the same workpiece points with its own
         indexation; the first is drawn in scene ``first``, the second in scene ``second``,
-        ``gap`` [m] to its +X. Both share the colour scale.
+        ``gap`` [m] to its +X. Both share the colour scale. It needs a viewer of its own: with
+        another scene drawn (a program, a grid) the machines would overlap and the legend
+        (one colour scale) would be wrong for one of them.
 
         Args:
             first: Axis values of the first half [m, rad], (N, n_axes).
@@ -374,7 +439,14 @@ class Viewer:
 
         Returns:
             The two fields.
+
+        Raises:
+            ViewerStateError: If the viewer already has a scene.
         """
+        if self._scenes:
+            raise ViewerStateError(
+                f"draw_mismatch on a viewer that already shows scene(s) "
+                f"{', '.join(sorted(self._scenes))}: draw a mismatch test in a Viewer of its own")
         fields = []
         for name, Q, offset in (("first", first, 0.0), ("second", second, gap)):
             self.scene(name, (offset, 0.0, 0.0))
@@ -382,6 +454,7 @@ class Viewer:
             self.show(Q[0], name)
             self.draw_path(Q, name)
             fields.append(error_field(self.machine, Q))
+        self._mismatch = True
         self.set_scale(max(float(np.max(f.magnitudes, initial=0.0)) for f in fields) or 1e-9)
         for name, f in zip(("first", "second"), fields, strict=True):
             self.draw_errors(f, "before", name)
