@@ -9,9 +9,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from probe_sim import plan_csv, simulate_probe
 
 from machtool.cli.main import main
+from machtool.ephemeral import MachineSet
+from machtool.errors.errorset import ErrorSet
 from machtool.errors.io import load_error_file
+from machtool.validation import THESIS_POINTS_MM, PlacedPattern
 
 MACHINES = Path(__file__).resolve().parents[2] / "machines"
 SECOND = str(MACHINES / "hu40t" / "errors-second.yaml")
@@ -59,6 +63,11 @@ def test_mismatch_with_errors_and_all_patterns(capsys) -> None:
     (["mismatch", "--pattern", "3", "--point", "0 0 400"], "cannot reach the point"),
     (["observability", "--search", "EX0X"], "--search 'EX0X': invalid"),
     (["mismatch"], "--pattern None: invalid"),
+    (["mismatch", "--pattern", ""], "--pattern '': invalid"),
+    (["mismatch", "--pattern", "3", "--tool-length", "1e200"], "tool_length"),
+    (["mismatch", "--urdf", str(MACHINES / "xyzac-trt.xacro"), "--pattern", "3"],
+     "Table 4-1's indexations are B/C values"),
+    (["mismatch-evaluate", "/dev/zero"], "/dev/zero: is not a regular file"),
     (["mismatch", "--user-pattern", "-90 0 90"], "--user-pattern '-90 0 90': invalid"),
     (["mismatch", "--user-pattern", "-90 0 90 180"], "--point None: invalid"),
     (["mismatch", "--user-pattern", "-90 0 1 90 180 2", "--point", "1 2 3"],
@@ -72,54 +81,134 @@ def test_bad_input_is_one_line_and_status_2(capsys, argv, message) -> None:
     assert len(err) == 1 and err[0].startswith("machtool: error: ") and message in err[0]
 
 
+def _point_options(numbers) -> list[str]:
+    return [a for n in numbers for a in ("--point", " ".join(map(str, THESIS_POINTS_MM[n])))]
+
+
+@pytest.mark.parametrize(("argv", "message"), [
+    (["--convention", "surface"], "unrecognized arguments: --convention"),
+    (["--separation", "4"], "unrecognized arguments: --separation"),
+    (["--feed", "1e12"], "--feed: '1e12' is out of range"),
+    (["--spindle", "0"], "--spindle: '0' is out of range"),
+])
+def test_mismatch_program_refuses_options_it_would_ignore(tmp_path, capsys, argv, message
+                                                          ) -> None:
+    with pytest.raises(SystemExit) as exit_:
+        main(["mismatch-program", "--pattern", "3", "--point", "30 -95.17 121.73",
+              "-o", str(tmp_path), *argv])
+    assert exit_.value.code == 2 and message in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(["mismatch-program", "--pattern", "3", "-o", str(tmp_path)])
+    assert "required: --point" in capsys.readouterr().err
+    assert not list(tmp_path.iterdir())
+
+
 def test_program_evaluate_identify_round_trip(tmp_path, capsys) -> None:
-    """mismatch-program → (probe: the plan with the predicted bottom steps on U) →
-    mismatch-evaluate → identify → an error file compensate accepts."""
-    assert main(["mismatch-program", "--patterns", "1-7", "--errors", SECOND,
-                 "-o", str(tmp_path)]) == 0
+    """mismatch-program (patterns 1-5, 7 mm deep, walls probed) → a probe simulated on the
+    actual machine (second error set) → mismatch-evaluate → identify --probed (default: the
+    surface convention, what a probe measures) → the second set's errors, EB0Z included → an
+    error file compensate accepts. The thesis convention is refused for probed side walls."""
+    points = _point_options(range(1, 6))
+    assert main(["mismatch-program", "--patterns", "1-5", *points, "--depth", "7",
+                 "--probe-walls", "--errors", SECOND, "-o", str(tmp_path)]) == 0
     capsys.readouterr()
     assert main(["verify", "hu40t", "--errors", SECOND, "--original",
                  str(tmp_path / "mismatch-C.nc"), "--compensated",
                  str(tmp_path / "mismatch-C.comp.nc"), "--tool-table",
                  str(tmp_path / "tools.yaml")]) == 0
     capsys.readouterr()
-    _, mismatch = _json(capsys, ["mismatch", "--pattern", "all", "--errors", SECOND, "--json"])
-    steps = {str(p["pattern"]): p["predicted_mismatch"] for p in mismatch["patterns"]}
     with open(tmp_path / "probing-plan.csv", encoding="utf-8") as stream:
-        rows = list(csv.reader(stream))
-    for row in rows[1:]:
-        if row[0].endswith("U") and row[1] == "2":
-            component = "EZV" if row[2].startswith("bottom") else "EXV"
-            axis = 5 if component == "EZV" else 3  # z along the bottom's k, x along the wall's i
-            row[axis] = str(float(row[axis]) - steps[row[0][:-1]][component] * 1e-3)
+        plan = [[r[0], int(r[1]), *r[2:]] for r in list(csv.reader(stream))[1:]]
+    truth = load_error_file(SECOND)
+    rows, _ = simulate_probe(MachineSet("hu40t", ErrorSet.zero()), truth, plan,
+                             {str(n): PlacedPattern.thesis(n) for n in range(1, 6)})
     probed = tmp_path / "probed.csv"
-    with open(probed, "w", encoding="utf-8", newline="") as stream:
-        csv.writer(stream).writerows(rows)
+    probed.write_text(plan_csv(rows), encoding="utf-8")
+    _, mismatch = _json(capsys, ["mismatch", "--pattern", "1-5", "--convention", "surface",
+                                 "--errors", SECOND, "--json"])
+    steps = {str(p["pattern"]): p["predicted_mismatch"] for p in mismatch["patterns"]}
     status, evaluation = _json(capsys, ["mismatch-evaluate", str(probed), "--json",
                                         "--plot", str(tmp_path / "fig.svg")])
     assert status == 0 and (tmp_path / "fig.svg").is_file()
-    for r in evaluation["results"]:
+    assert len(evaluation["results"]) == 10
+    for r in evaluation["results"]:  # ΔJ at the pattern's point, Eq. 4-8 at the probed points
         assert r["uncompensated"] == pytest.approx(steps[r["pattern"]][r["component"]],
-                                                   abs=1e-4)
+                                                   abs=1.0)
     output = tmp_path / "identified.yaml"
-    status, identified = _json(capsys, ["identify", "--probed", str(probed), "-o", str(output),
-                                        "--json"])
-    assert status == 0
+    status, identified = _json(capsys, ["identify", "--patterns", "1-5", "--probed",
+                                        str(probed), "-o", str(output), "--json"])
+    assert status == 0 and identified["convention"] == "surface"
     values = {e["name"]: e for e in identified["errors"]}
-    assert values["EX0C"]["identifiable"] and values["EX0C"]["value"] == pytest.approx(-102,
-                                                                                     abs=0.01)
-    assert not values["EB0Z"]["identifiable"]
-    assert load_error_file(output).link_errors["EX0C"] == pytest.approx(-102e-6, abs=1e-11)
+    for name in ("EX0C", "EA0C", "EB0C", "EB0Z"):  # measured: 1.1 σ at most (EB0Z −35.7 ± 2.1)
+        assert values[name]["identifiable"], name
+        assert values[name]["value"] == pytest.approx(truth.link_errors[name] * 1e6,
+                                                      abs=2 * values[name]["uncertainty"])
+    assert identified["chi2"] < 1.0
+    assert load_error_file(output).link_errors["EX0C"] == pytest.approx(-102e-6, abs=1e-6)
     assert main(["compensate", "hu40t", "--errors", str(output), "--gcode",
                  str(MACHINES / "hu40t" / "slot.nc"), "-o", str(tmp_path / "slot.comp.nc"),
                  "--quiet"]) == 0
+    capsys.readouterr()
+    assert main(["identify", "--patterns", "1-5", "--probed", str(probed), "--convention",
+                 "thesis"]) == 2
+    assert "--convention 'thesis': invalid (valid: surface with --probed" in \
+        capsys.readouterr().err
+
+
+def test_identify_refuses_a_fit_that_does_not_explain_the_data(tmp_path, capsys) -> None:
+    """Surface steps fitted with the thesis's side-wall rows (the sum of the halves'
+    displacements) gave EX0C −151.7 µm, EA0C 1030.8 µrad with residuals of 125.8 µm at σ = 1 µm,
+    and exit 0."""
+    _, mismatch = _json(capsys, ["mismatch", "--pattern", "all", "--convention", "surface",
+                                 "--errors", SECOND, "--json"])
+    table = tmp_path / "surface.csv"
+    table.write_text("pattern,component,mismatch\n" + "".join(
+        f"{p['pattern']},{c},{p['predicted_mismatch'][c]}\n" for p in mismatch["patterns"]
+        for c in p["measured"]), encoding="utf-8")
+    assert main(["identify", "--mismatches", str(table), "--convention", "thesis"]) == 2
+    err = capsys.readouterr().err
+    assert "the fit does not explain the measurements at σ = 1 µm" in err
+    status, document = _json(capsys, ["identify", "--mismatches", str(table), "--json"])
+    assert status == 0 and document["chi2"] < 1e-6
+    values = {e["name"]: e["value"] for e in document["errors"] if e["identifiable"]}
+    assert values == pytest.approx({"EX0C": -102, "EA0C": 20, "EB0C": 4, "EB0Z": -38}, abs=1e-6)
+    assert main(["identify", "--mismatches", str(table), "--convention", "thesis",
+                 "--accept-misfit"]) == 0
+
+
+def test_identify_writes_no_empty_error_file(tmp_path, capsys) -> None:
+    table = tmp_path / "mismatches.csv"
+    table.write_text("pattern,component,mismatch\n6,EAV,0\n", encoding="utf-8")
+    output = tmp_path / "identified.yaml"
+    assert main(["identify", "--patterns", "6", "--mismatches", str(table), "-o",
+                 str(output)]) == 2
+    assert "no link error is identifiable" in capsys.readouterr().err
+    assert not output.exists()
+
+
+def test_predicted_mismatch_holds_every_link_error_of_the_file(tmp_path, capsys) -> None:
+    """Errors that are not columns of ΔJ were dropped (predicted EXV 0, exact −200 µm)."""
+    errors = tmp_path / "errors.yaml"
+    errors.write_text("machine: hu40t\nunits: {length: um, angle: urad}\n"
+                      "link_errors: {EZ0C: 100, EX0B: 50}\n", encoding="utf-8")
+    status, document = _json(capsys, ["mismatch", "--pattern", "all", "--errors", str(errors),
+                                      "--json", "--allow-large-errors"])
+    assert status == 0
+    for p in document["patterns"]:
+        assert {"EZ0C", "EX0B"} <= set(p["predicted_columns"])
+        for c in p["measured"]:
+            assert p["predicted_mismatch"][c] == pytest.approx(p["exact_mismatch"][c], abs=1e-3)
+    assert any(abs(p["exact_mismatch"]["EXV"]) > 100 for p in document["patterns"])
 
 
 def test_identify_from_a_mismatch_table_and_bad_tables(tmp_path, capsys) -> None:
     table = tmp_path / "mismatches.csv"
     table.write_text("pattern,component,mismatch\n3,EZV,-204\n1,EZV,-204\n7,EZV,-204\n",
                      encoding="utf-8")
-    status, document = _json(capsys, ["identify", "--mismatches", str(table), "--json"])
+    assert main(["identify", "--mismatches", str(table)]) == 2  # −204 µm for all three: χ²
+    assert "the fit does not explain the measurements" in capsys.readouterr().err
+    status, document = _json(capsys, ["identify", "--mismatches", str(table), "--json",
+                                      "--accept-misfit"])
     assert status == 0 and document["rank"] >= 1
     table.write_text("pattern,component,mismatch\n3,EZV,abc\n", encoding="utf-8")
     assert main(["identify", "--mismatches", str(table)]) == 2
@@ -160,3 +249,11 @@ def test_evaluate_reports_a_missing_half(tmp_path, capsys) -> None:
     assert main(["mismatch-evaluate", str(probed)]) == 2
     err = capsys.readouterr().err
     assert "slot 3U: bottom points of half 1 only, none of half 2" in err
+
+
+def test_indexations_are_labelled_with_the_machines_axes(capsys) -> None:
+    """A user pattern on xyzac-trt is shown as A/C values (the label was 'B/C' for any machine)."""
+    assert main(["mismatch", "--urdf", str(MACHINES / "xyzac-trt.xacro"), "--user-pattern",
+                 "-30 0 30 180", "--point", "10 20 30", "--tool-length", "137.9"]) == 0
+    out = capsys.readouterr().out
+    assert "first half A/C [-30.0, 0.0]" in out and "B/C" not in out

@@ -34,9 +34,11 @@ def machines() -> MachineSet:
 
 @pytest.mark.parametrize("number", range(1, 8))
 def test_tables_4_2_and_4_3_at_the_recovered_points(machines, number) -> None:
-    """Entries ≥ 1 within 0.5 %; the thesis's smaller entries (≤ 0.22) come from its numerical
-    evaluation and are matched within 0.25 absolute. The end-mill patterns are evaluated with
-    the halves 4 mm apart, as §4.6's worked example (its EA0C entries 4.0061 ≈ 97.17 − 93.17)."""
+    """Entries ≥ 1 within 0.5 %. The thesis's smaller entries (0.0001 .. 0.2166, e.g. EB0C in
+    EXV 0.2142) are NOT reproduced: the model gives exactly 0 there (asserted as such; the
+    thesis's come from its numerical evaluation at slightly different points per half). The
+    end-mill patterns are evaluated with the halves 4 mm apart, as §4.6's worked example (its
+    EA0C entries 4.0061 ≈ 97.17 − 93.17)."""
     placed = PlacedPattern.thesis(number)
     separation = 0.004 if placed.pattern.process is Process.END_MILL_SLOT else 0.0
     delta = mismatch_sensitivity(machines, placed, MINIMAL, separation=separation)
@@ -46,7 +48,7 @@ def test_tables_4_2_and_4_3_at_the_recovered_points(machines, number) -> None:
         thesis = np.array(thesis)
         large = np.abs(thesis) >= 1.0
         np.testing.assert_allclose(table[row, large], thesis[large], rtol=5e-3)
-        np.testing.assert_allclose(table[row, ~large], thesis[~large], atol=0.25)
+        np.testing.assert_allclose(table[row, ~large], 0.0, atol=1e-9)
 
 
 @pytest.mark.parametrize("number", range(1, 8))

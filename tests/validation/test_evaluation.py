@@ -7,11 +7,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from probe_sim import simulate_probe
 
 from machtool.ephemeral import MachineSet
 from machtool.errors.errorset import ErrorSet
 from machtool.exceptions import InvalidOptionError
 from machtool.validation import Convention, PlacedPattern, ProbeFileError, mismatch_sensitivity
+from machtool.validation import evaluation as evaluation_module
 from machtool.validation.evaluation import (
     evaluate_mismatches,
     format_evaluation,
@@ -19,7 +21,7 @@ from machtool.validation.evaluation import (
     plot_evaluation,
     read_probed_points,
 )
-from machtool.validation.programs import PLAN_COLUMNS, build_test_part
+from machtool.validation.programs import PLAN_COLUMNS, SlotOptions, build_test_part
 
 #: Table 4-4 (x) and 4-5 (z) of Givi 2015: reference, uncompensated, compensated [µm], improvement
 TABLE_4_4 = {1: (1, 175, 32, 82), 2: (1, 50, 6, 88), 3: (1, 185, 37, 80), 4: (1, 44, 13, 70),
@@ -30,8 +32,10 @@ TABLE_4_5 = {1: (1, 210, 3, 99), 2: (2, 152, 3, 98), 3: (1, 107, 3, 97), 4: (3, 
 
 @pytest.fixture(scope="module")
 def part():
+    """Patterns 1-5 (the generator refuses the flank patterns 6, 7), 7 mm deep with wall points."""
     machines = MachineSet("hu40t", ErrorSet.zero())
-    return machines, build_test_part(machines, [PlacedPattern.thesis(n) for n in range(1, 8)])
+    return machines, build_test_part(machines, [PlacedPattern.thesis(n) for n in range(1, 6)],
+                                     SlotOptions(depth=0.007, probe_walls=True))
 
 
 def _csv(rows) -> str:
@@ -55,14 +59,16 @@ def _with_steps(plan, steps: dict) -> str:
 
 
 def test_eq_4_8_and_the_effectiveness_of_tables_4_4_and_4_5(part) -> None:
-    """Raw slot steps R, U + R, C + R give Eq. 4-8's U and C and the tables' improvement."""
+    """Raw slot steps R, U + R, C + R give Eq. 4-8's U and C and the tables' improvement
+    (patterns 1-5: the plan has no flank slots)."""
     _, test_part = part
     steps = {}
-    for table, surface in ((TABLE_4_4, "wall"), (TABLE_4_5, "bottom")):
+    tables = {"EXV": TABLE_4_4, "EZV": {n: v for n, v in TABLE_4_5.items() if n <= 5}}
+    for table, surface in ((tables["EXV"], "wall"), (tables["EZV"], "bottom")):
         for n, (r, u, c, _) in table.items():
             steps |= {(n, "R", surface): r, (n, "U", surface): u + r, (n, "C", surface): c + r}
     evaluation = evaluate_mismatches(parse_probed_points(_with_steps(test_part.plan, steps)))
-    for table, component in ((TABLE_4_4, "EXV"), (TABLE_4_5, "EZV")):
+    for component, table in tables.items():
         rows = {int(r.pattern): r for r in evaluation.component(component)}
         assert set(rows) == set(table)
         for n, (r, u, c, improvement) in table.items():
@@ -86,33 +92,19 @@ def test_probe_simulated_on_the_actual_machine_measures_the_predicted_mismatch(p
     rng = np.random.default_rng(3)
     names = ("EA0B", "EC0B", "EX0C", "EA0C", "EB0C", "EB0Z", "EA0Y", "EC0Y")
     errors = ErrorSet.random(names, rng, 30e-6, 30e-6)
-    rows, centres = [], {}
-    actuals = {length: machines.get(length).with_errors(errors) for length in (137.9, 212.48)}
-    for row in test_part.plan:
-        number, slot = int(row[0][:-1]), row[0][-1]
-        placed = PlacedPattern.thesis(number)
-        nominal = machines.get(placed.tool_length * 1e3)
-        actual = actuals[round(placed.tool_length * 1e3, 2)]
-        rotary = placed.pattern.first if (slot == "R" or row[1] == 1) else placed.pattern.second
-        q_probe = np.r_[np.array(row[3:6], float) * 1e-3, placed.pattern.first]
-        R1, w = nominal.tool_in_workpiece(q_probe[None], actual=False)
-        q_cut = nominal.inverse_kinematics(w[0], np.asarray(rotary))
-        _, p_nominal = nominal.tool_in_workpiece(q_cut[None], actual=False)
-        _, p_actual = actual.tool_in_workpiece(q_cut[None])
-        shift = R1[0].T @ (p_actual[0] - p_nominal[0])
-        if slot == "U" and row[1] == 2:
-            centres.setdefault((number, row[2].split("-")[0]), []).append(w[0])
-        rows.append([*row[:3], *((np.array(row[3:6], float) + shift * 1e3).tolist()), *row[6:]])
+    placed = {str(n): PlacedPattern.thesis(n) for n in range(1, 6)}
+    rows, centres = simulate_probe(machines, errors, test_part.plan, placed)
     evaluation = evaluate_mismatches(parse_probed_points(_csv(rows)))
-    for n in range(1, 8):
+    assert len(evaluation.results) == 10  # EXV and EZV of patterns 1-5
+    for n in range(1, 6):
         thesis = PlacedPattern.thesis(n)
         for r in evaluation.results:
             if r.pattern != str(n):
                 continue
             surface, index = ("wall", 0) if r.component == "EXV" else ("bottom", 2)
-            placed = PlacedPattern(thesis.pattern, tuple(np.mean(centres[(n, surface)], axis=0)),
-                                   thesis.tool_length)
-            delta = mismatch_sensitivity(machines, placed, names,
+            here = PlacedPattern(thesis.pattern, tuple(np.mean(centres[(str(n), surface)], axis=0)),
+                                 thesis.tool_length)
+            delta = mismatch_sensitivity(machines, here, names,
                                          convention=Convention.SURFACE)
             assert r.uncompensated == pytest.approx(delta.predict(errors)[index], rel=1e-3,
                                                     abs=3e-9)  # second order: error²·lever
@@ -157,3 +149,32 @@ def test_bad_probed_files(tmp_path, part) -> None:
     path = Path(tmp_path / "ok.csv")
     path.write_text(good, encoding="utf-8")
     assert len(read_probed_points(path)) == len(test_part.plan)
+
+
+def test_duplicate_rows_are_refused(part) -> None:
+    """A (slot, half, point) given twice was averaged in silently."""
+    _, test_part = part
+    lines = _with_steps(test_part.plan, {}).splitlines()
+    twice = "\n".join([*lines, lines[3]]) + "\n"
+    label = ",".join(lines[3].split(",")[:3])
+    slot, half, point = label.split(",")
+    expected = (rf"probed.csv:{len(lines) + 1}: slot {slot} half {half} point {point} given "
+                r"twice \(first on line 4")
+    with pytest.raises(ProbeFileError, match=expected):
+        parse_probed_points(twice, "probed.csv")
+
+
+def test_byte_order_mark_devices_and_size_cap(tmp_path, part, monkeypatch) -> None:
+    _, test_part = part
+    good = _with_steps(test_part.plan, {})
+    path = tmp_path / "bom.csv"
+    path.write_bytes(b"\xef\xbb\xbf" + good.encode("utf-8"))  # as Excel writes "CSV UTF-8"
+    assert len(read_probed_points(path)) == len(test_part.plan)
+    assert len(parse_probed_points("\ufeff" + good)) == len(test_part.plan)
+    with pytest.raises(ProbeFileError, match="/dev/zero: is not a regular file"):
+        read_probed_points("/dev/zero")
+    with pytest.raises(ProbeFileError, match="is not a regular file"):
+        read_probed_points(tmp_path)
+    monkeypatch.setattr(evaluation_module, "MAX_FILE_BYTES", 100)
+    with pytest.raises(ProbeFileError, match="larger than 100 bytes"):
+        read_probed_points(path)

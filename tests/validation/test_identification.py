@@ -27,6 +27,7 @@ from machtool.validation.identification import (
     search_observable,
     setup_sensitivities,
 )
+from machtool.volumetric import TWIST_NAMES
 
 
 @pytest.fixture(scope="module")
@@ -219,3 +220,28 @@ def test_identification_refuses_bad_input(thesis_deltas) -> None:
         identify(deltas, {})
     with pytest.raises(IdentificationError, match="sigma"):
         identify(deltas, {("3", "EZV"): 1e-6}, sigma=0.0)
+
+
+def test_identify_refuses_data_of_the_other_convention(machines, thesis_deltas) -> None:
+    """Steps a probe measures (SURFACE) fitted with THESIS rows: χ² ≫ degrees of freedom."""
+    truth = ErrorSet(link_errors={"EX0C": -102e-6, "EA0C": 20e-6, "EB0C": 4e-6,
+                                  "EB0Z": -38e-6})
+    surface = thesis_deltas[Convention.SURFACE]
+    measured = {(d.placed.pattern.name, c): float(d.predict(truth)[TWIST_NAMES.index(c)])
+                for d in surface for c in d.placed.pattern.measured}
+    with pytest.raises(IdentificationError, match=r"χ² = .* for \d+ degrees of freedom"):
+        identify(thesis_deltas[Convention.THESIS], measured)
+    loose = identify(thesis_deltas[Convention.THESIS], measured, check_fit=False)
+    assert loose.chi2 > 100 * loose.dof
+    good = identify(surface, measured)
+    assert good.chi2 < 1e-6 and good.p_value > 0.99
+    np.testing.assert_allclose([good.values[good.names.index(n)] for n in truth.link_errors],
+                               list(truth.link_errors.values()), atol=1e-12)
+
+
+def test_predict_warns_about_errors_it_leaves_out(thesis_deltas, caplog) -> None:
+    delta = thesis_deltas[Convention.THESIS][2]
+    errors = ErrorSet(link_errors={"EZ0C": 100e-6, "EX0C": -102e-6})
+    with caplog.at_level("WARNING", logger="machtool.validation.delta_jacobian"):
+        delta.predict(errors)
+    assert "EZ0C" in caplog.text and "left out" in caplog.text

@@ -12,13 +12,21 @@ import pytest
 
 from machtool.cli.main import main
 from machtool.ephemeral import EphemeralOptions, MachineSet
+from machtool.errors.errorset import ErrorSet
 from machtool.errors.io import load_error_file
-from machtool.exceptions import InvalidOptionError, OutputFileError
+from machtool.exceptions import GcodeError, InvalidOptionError, OutputFileError
 from machtool.gcode import ProgramReader, ReaderOptions
-from machtool.validation import PlacedPattern, UnreachableIndexationError, thesis_pattern
+from machtool.validation import (
+    Pattern,
+    PatternDefinitionError,
+    PlacedPattern,
+    UnreachableIndexationError,
+    thesis_pattern,
+)
 from machtool.validation.programs import (
     PLAN_COLUMNS,
     SlotOptions,
+    _number,
     build_test_part,
     write_test_part,
 )
@@ -32,9 +40,23 @@ def machines() -> MachineSet:
     return MachineSet("hu40t", load_error_file(MACHINES / "hu40t" / "errors-second.yaml"))
 
 
+#: Patterns 1-5 (end-mill slots; flank patterns are not generated) at the recovered points.
+END_MILL = tuple(range(1, 6))
+
+
+def _deep() -> SlotOptions:
+    """A slot deep enough to probe its side walls with the 3 mm stylus at half the depth."""
+    return SlotOptions(depth=0.007, probe_walls=True)
+
+
 @pytest.fixture(scope="module")
 def part(machines):
-    return build_test_part(machines, [PlacedPattern.thesis(n) for n in range(1, 8)])
+    return build_test_part(machines, [PlacedPattern.thesis(n) for n in END_MILL])
+
+
+@pytest.fixture(scope="module")
+def deep_part(machines):
+    return build_test_part(machines, [PlacedPattern.thesis(n) for n in END_MILL], _deep())
 
 
 def _blocks(text: str) -> list:
@@ -47,8 +69,8 @@ def test_programs_are_read_by_the_pipeline_reader(part) -> None:
     for text in (part.reference_and_uncompensated, part.compensated_source):
         blocks = _blocks(text)
         assert blocks
-        assert text.startswith("%\n") and text.endswith("M30\n%\n")
-    assert part.tool_table == {1: pytest.approx(137.9), 2: pytest.approx(212.48)}
+        assert text.startswith("%\n") and text.endswith("M5\nM30\n%\n")
+    assert part.tool_table == {1: pytest.approx(137.9)}
 
 
 def _tool_tips(machines: MachineSet, text: str) -> list[tuple[str, np.ndarray, np.ndarray]]:
@@ -84,7 +106,7 @@ def test_the_halves_meet_at_the_pattern_point_with_their_indexations(machines, p
     """Re-simulated: the cut of each half of slot U ends at the pattern's point (tool tip in W)
     with its own indexation; R's halves both use the first one; cuts run towards the middle."""
     tips = _tool_tips(machines, part.reference_and_uncompensated)
-    for n in range(1, 8):
+    for n in END_MILL:
         placed = PlacedPattern.thesis(n)
         pattern = placed.pattern
         for half, rotary in ((1, pattern.first), (2, pattern.second)):
@@ -102,16 +124,16 @@ def test_every_indexation_is_made_at_the_safe_height(part) -> None:
     lines = part.reference_and_uncompensated.splitlines()
     safe = [line for line in lines if line.startswith("G0 Z")]
     height = float(safe[0].split("Z")[1])
-    assert height > 250.0  # above the sphere of the part (pattern 7 lies 210 mm from F)
+    assert height > 200.0  # above the sphere of the part (pattern 3 lies 157 mm from F)
     for k, line in enumerate(lines):
         if line.startswith("G0 B"):
             assert lines[k - 1] == f"G0 Z{safe[0].split('Z')[1]}"
 
 
 def test_compensated_slots_pass_verify(tmp_path, machines) -> None:
-    files = write_test_part(machines, [PlacedPattern.thesis(n) for n in (3, 6)], tmp_path)
+    files = write_test_part(machines, [PlacedPattern.thesis(n) for n in (3, 5)], tmp_path)
     result = verify_program(machines, files.compensated_source, files.compensated,
-                            EphemeralOptions(tool_table={1: 137.9, 2: 212.48}))
+                            EphemeralOptions(tool_table={1: 137.9}))
     assert not result.out_of_tolerance(None, None).size
     assert not result.nothing_compensated
     assert files.summary.max_before_length > 100e-6  # 2·|EX0C| region, µm scale
@@ -121,19 +143,26 @@ def test_compensated_slots_pass_verify(tmp_path, machines) -> None:
     assert status == 0
 
 
-def test_probing_plan_points_lie_on_the_slot_surfaces_outside_area_a(machines, part) -> None:
-    rows = list(csv.reader(io.StringIO(",".join(PLAN_COLUMNS) + "\n" + "\n".join(
-        ",".join(map(str, r)) for r in part.plan))))[1:]
-    assert len(rows) == 3 * 2 * 4 * 5 + 3 * 2 * 2 * 2  # end-mill: 4 points a half; flank: 2
-    nominal = {length: machines.get(length).with_errors(None) for length in (137.9, 212.48)}
+def _plan_rows(plan) -> list[list[str]]:
+    return list(csv.reader(io.StringIO(",".join(PLAN_COLUMNS) + "\n" + "\n".join(
+        ",".join(map(str, r)) for r in plan))))[1:]
+
+
+def test_probing_plan_points_lie_on_the_slot_surfaces_outside_area_a(machines, part,
+                                                                      deep_part) -> None:
+    """Bottom points on the slot bottom; wall points (deep slots only) on the wall at +r î and
+    half the depth ABOVE the bottom (k̂ out of the material: machine +Z here)."""
+    assert len(_plan_rows(part.plan)) == 3 * 2 * 2 * 5  # bottom only: 2 points a half
+    rows = _plan_rows(deep_part.plan)
+    assert len(rows) == 3 * 2 * 4 * 5  # bottom and wall: 4 points a half
+    nominal = machines.get(137.9).with_errors(None)
     for row in rows:
         number, slot = int(row[0][:-1]), row[0][-1]
         placed = PlacedPattern.thesis(number)
-        machine = nominal[round(placed.tool_length * 1e3, 2)]
         q = np.array([float(v) / 1e3 for v in row[3:6]] + [np.radians(float(row[9])),
                                                              np.radians(float(row[10]))])
-        _, p = machine.tool_in_workpiece(q[None], actual=False)
-        centre = machine.inverse_kinematics(np.asarray(placed.point), placed.pattern.first)
+        _, p = nominal.tool_in_workpiece(q[None], actual=False)
+        centre = nominal.inverse_kinematics(np.asarray(placed.point), placed.pattern.first)
         distance_along = abs(q[1] - centre[1])  # the slot runs along machine Y
         assert distance_along >= 0.005 + 0.003 - 1e-9  # area A and the stylus radius
         offset = {"R": -1, "U": 0, "C": 1}[slot] * 0.015
@@ -141,9 +170,104 @@ def test_probing_plan_points_lie_on_the_slot_surfaces_outside_area_a(machines, p
             assert q[2] == pytest.approx(centre[2], abs=1e-9)
             assert q[0] == pytest.approx(centre[0] + offset, abs=1e-9)
         else:
-            assert q[2] == pytest.approx(centre[2] - 0.0004, abs=1e-9)
+            assert q[2] == pytest.approx(centre[2] + 0.0035, abs=1e-9)  # inside the slot
             assert q[0] == pytest.approx(centre[0] + offset + 0.0047625, abs=1e-9)
         assert np.isfinite(p).all()
+
+
+def test_wall_probing_needs_a_slot_deeper_than_the_stylus() -> None:
+    with pytest.raises(InvalidOptionError, match=r"depth.*at least 2 × the stylus radius = 6"):
+        SlotOptions(probe_walls=True)  # 0.8 mm finishing depth, 3 mm stylus
+    assert SlotOptions(depth=0.006, probe_walls=True).probe_walls
+
+
+def test_flank_patterns_are_refused(machines) -> None:
+    """Patterns 6, 7: the halves' tool axes are opposite; approaching both along the first's
+    axis drove the second half's tool through the part (G0 5.8 mm below the surface)."""
+    for n in (6, 7):
+        with pytest.raises(PatternDefinitionError, match="flank"):
+            build_test_part(machines, [PlacedPattern.thesis(n)])
+
+
+def _g0_blocks(machines: MachineSet, text: str):
+    """(slot comment, axis values [m, rad], tool tip [m] and tool axis in W) of every G0 that is
+    not the lift to the safe height."""
+    state = {"X": 0.0, "Y": 0.0, "Z": 0.0, "B": 0.0, "C": 0.0}
+    comment, out = "", []
+    for line in text.splitlines():
+        if line.startswith("(PATTERN"):
+            comment = line
+        if not line.startswith(("G0", "G1")):
+            continue
+        words = line.split()[1:]
+        for word in words:
+            state[word[0]] = float(word[1:])
+        if line.startswith("G0") and [w[0] for w in words] != ["Z"]:
+            out.append((comment, np.array([state["X"] / 1e3, state["Y"] / 1e3,
+                                           state["Z"] / 1e3, np.radians(state["B"]),
+                                           np.radians(state["C"])])))
+    R, p = machines.get(137.9).tool_in_workpiece(np.array([q for _, q in out]), actual=False)
+    return [(c, q, pk, Rk[:, 2]) for (c, q), pk, Rk in zip(out, p, R, strict=True)]
+
+
+@pytest.mark.parametrize("deep", [False, True])
+def test_every_rapid_ends_clear_of_the_part_along_its_own_tool_axis(machines, deep) -> None:
+    """Every G0 of a half ends at least the clearance above the top surface of its slot along
+    that half's tool axis (outside the material), patterns 1-5 and a user pattern whose second
+    half is another indexation with the same tool axis."""
+    options = _deep() if deep else SlotOptions()
+    own = Pattern.from_degrees("u", (-90, 45), (90, 225))
+    placed = [PlacedPattern.thesis(n) for n in END_MILL] + [
+        PlacedPattern(own, (-0.08, 0.06, 0.02), 0.1379)]
+    part = build_test_part(machines, placed, options)
+    names = {p.pattern.name: p for p in placed}
+    blocks = _g0_blocks(machines, part.reference_and_uncompensated + part.compensated_source)
+    assert len(blocks) == 3 * 2 * 3 * len(placed)  # 3 slots × 2 halves × (index, over, approach)
+    for comment, _, tip, axis in blocks:
+        name = comment.split()[1]
+        top = np.asarray(names[name].point) + options.depth * axis
+        assert (tip - top) @ axis >= options.clearance - 1e-6, comment  # 0.1 µm G-code digits
+
+
+def test_programs_select_a_work_offset_and_run_the_spindle(machines) -> None:
+    part = build_test_part(machines, [PlacedPattern.thesis(3)],
+                           SlotOptions(spindle=8000, work_offset="G55"))
+    for text in (part.reference_and_uncompensated, part.compensated_source):
+        lines = text.splitlines()
+        assert "G55" in lines[2].split()
+        tool = lines.index("T1 M6")
+        assert lines[tool + 2] == "S8000 M3"
+        first_cut = next(k for k, line in enumerate(lines) if line.startswith("G1"))
+        assert tool < first_cut and lines[-3:] == ["M5", "M30", "%"]
+    default = build_test_part(machines, [PlacedPattern.thesis(3)]).reference_and_uncompensated
+    assert "S5000 M3" in default.splitlines() and "G54" in default.splitlines()[2]
+
+
+def test_the_part_envelope_raises_the_safe_height(machines) -> None:
+    def height(options):
+        text = build_test_part(machines, [PlacedPattern.thesis(3)], options)
+        return float(text.reference_and_uncompensated.split("G0 Z")[1].split()[0])
+    assert height(SlotOptions(part_radius=0.4)) == pytest.approx(450.0)
+    assert height(SlotOptions()) < 250.0
+
+
+def test_overlapping_slots_and_unsafe_numbers_are_refused(machines) -> None:
+    with pytest.raises(InvalidOptionError, match=r"patterns 1 and 3 .* apart"):
+        build_test_part(machines, [PlacedPattern(thesis_pattern(n), (0.03, -0.09, 0.12), 0.1379)
+                                   for n in (1, 3)])
+    with pytest.raises(InvalidOptionError, match="feed"):
+        SlotOptions(feed=1e12)
+    with pytest.raises(InvalidOptionError, match="work_offset"):
+        SlotOptions(work_offset="G92")
+    with pytest.raises(GcodeError):
+        _number(float("inf"), 4)
+    assert _number(-0.0, 4) == "0." and _number(12.5, 4) == "12.5"
+
+
+def test_thesis_patterns_are_refused_on_a_c_machines() -> None:
+    xyzac = MachineSet("xyzac-trt", ErrorSet.zero())
+    with pytest.raises(PatternDefinitionError, match=r"B/C values.*rotary axes A C"):
+        build_test_part(xyzac, [PlacedPattern.thesis(3)])
 
 
 def test_bad_inputs(tmp_path, machines) -> None:

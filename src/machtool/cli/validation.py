@@ -46,7 +46,12 @@ from machtool.validation import (
     parse_pattern_selection,
     thesis_pattern,
 )
-from machtool.validation.delta_jacobian import exact_mismatch
+from machtool.validation._errors import IdentificationError
+from machtool.validation.delta_jacobian import (
+    check_tool_length,
+    exact_mismatch,
+    prediction_names,
+)
 from machtool.validation.evaluation import (
     evaluate_mismatches,
     format_evaluation,
@@ -61,7 +66,13 @@ from machtool.validation.identification import (
     observability,
     search_observable,
 )
-from machtool.validation.programs import SlotOptions, write_test_part
+from machtool.validation.programs import (
+    MAX_FEED,
+    MAX_SPINDLE,
+    WORK_OFFSETS,
+    SlotOptions,
+    write_test_part,
+)
 from machtool.volumetric import TWIST_NAMES
 
 logger = logging.getLogger(__name__)
@@ -81,22 +92,34 @@ def _add_user_pattern_arguments(parser: argparse.ArgumentParser) -> None:
                              "end-mill slot, EZV for a flank)")
 
 
-def _add_pattern_arguments(parser: argparse.ArgumentParser, default: str | None) -> None:
+def _add_pattern_arguments(parser: argparse.ArgumentParser, default: str | None, *,
+                           cut: bool = False) -> None:
+    """``--pattern``, the user pattern and ``--point`` (``cut``: the part is machined there,
+    so ``--point`` is required, once per pattern)."""
     parser.add_argument("--pattern", "--patterns", dest="patterns", metavar="N",
                         help="pattern(s) of Table 4-1: 3, 1-7, 1,3,5 or all"
                              + (f" (default {default}" + ", or none with --user-pattern)"
                                 if default else "; this or --user-pattern is required"))
-    parser.set_defaults(default_patterns=default)
+    parser.set_defaults(default_patterns=default, cut=cut)
     _add_user_pattern_arguments(parser)
-    parser.add_argument("--point", metavar="'X Y Z'",
-                        help="workpiece point where the halves meet [mm] (default: the point "
-                             "recovered from the thesis's tables for each pattern; required "
-                             "with --user-pattern)")
+    where = ("workpiece point where the halves meet [mm]: once per pattern, in order (the user "
+             "pattern first), or once for a single pattern; required: the slots are cut there"
+             if cut else
+             "workpiece point where the halves meet [mm]: once for all patterns or once per "
+             "pattern, in order (default: the point recovered from the thesis's tables for "
+             "each pattern; required with --user-pattern)")
+    parser.add_argument("--point", metavar="'X Y Z'", action="append", required=cut,
+                        help=where)
+
+
+def _add_model_arguments(parser: argparse.ArgumentParser, default: Convention) -> None:
+    """``--convention`` and ``--separation`` (the sensitivities, not the part)."""
     parser.add_argument("--convention", choices=[c.value for c in Convention],
-                        default=Convention.THESIS.value,
+                        default=default.value,
                         help="thesis: Eq. 4-4 as printed, each half in its own tool frame "
                              "(Tables 4-2/4-3); surface: the second half turned into the "
-                             "first's tool frame (the step a probe measures)")
+                             "first's tool frame (the step a probe measures, Eq. 4-8) "
+                             f"(default {default.value})")
     parser.add_argument("--separation", type=number("a finite length >= 0 [mm]", minimum=0.0),
                         default=0.0, metavar="MM",
                         help="evaluate the halves this far apart along the slot [mm] (the "
@@ -137,14 +160,18 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "uses the thesis's tool: 137.9 mm (patterns 1-5), 212.48 mm (6-7)."))
     add_machine_arguments(parser)
     _add_pattern_arguments(parser, None)
+    _add_model_arguments(parser, Convention.THESIS)
     parser.add_argument("--json", action="store_true",
                         help="print JSON (errors too, as {\"error\": ...})")
     parser.set_defaults(run=run_mismatch)
 
     helper = "G-code of the mismatch test part (R, U and compensated C slots) and its probing plan"
-    parser = subparsers.add_parser("mismatch-program", help=helper, description=helper)
+    parser = subparsers.add_parser(
+        "mismatch-program", help=helper, description=helper + ". End-mill patterns only (1-5 "
+        "or an end-mill user pattern; flank cuts are not generated); --point is required, once "
+        "per pattern, where the part has its slots.")
     add_machine_arguments(parser)
-    _add_pattern_arguments(parser, "1-7")
+    _add_pattern_arguments(parser, "1-5", cut=True)
     parser.add_argument("-o", "--output", required=True, metavar="DIR",
                         help="existing folder for mismatch-RU.nc, mismatch-C.nc, "
                              "mismatch-C.comp.nc, probing-plan.csv and tools.yaml")
@@ -155,8 +182,23 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help="depth of cut [mm] (default 0.8, §4.5)")
     parser.add_argument("--spacing", type=mm, default=15.0, metavar="MM",
                         help="distance between the R, U and C slots [mm] (default 15)")
-    parser.add_argument("--feed", type=number("a finite feed > 0 [mm/min]", above=0.0),
+    parser.add_argument("--feed", type=number(f"a finite feed in (0, {MAX_FEED:g}] [mm/min]",
+                                              above=0.0, maximum=MAX_FEED),
                         default=500.0, metavar="MM/MIN", help="cutting feed (default 500)")
+    parser.add_argument("--spindle", type=number(f"a spindle speed in (0, {MAX_SPINDLE:g}] "
+                                                 "[rpm]", above=0.0, maximum=MAX_SPINDLE),
+                        default=5000.0, metavar="RPM",
+                        help="spindle speed, started with M3 after each tool change (default "
+                             "5000, §4.5)")
+    parser.add_argument("--work-offset", choices=WORK_OFFSETS, default="G54",
+                        help="work offset selected at the start (default G54)")
+    parser.add_argument("--part-radius", type=mm, metavar="MM",
+                        help="radius about the rotary axes' intersection (W origin) of a sphere "
+                             "holding the blank and its fixture; the rapid retract before an "
+                             "indexation goes above it (default: the slots only)")
+    parser.add_argument("--probe-walls", action="store_true",
+                        help="also probe the side walls (EXV); needs --depth >= 2 × the stylus "
+                             "radius (6 mm)")
     parser.set_defaults(run=run_mismatch_program)
 
     helper = "mismatches of probed slots (Eq. 4-8) and compensation effectiveness (Tables 4-4/4-5)"
@@ -181,6 +223,7 @@ def _register_identification(subparsers: argparse._SubParsersAction) -> None:
     parser = json_usage(subparsers.add_parser("observability", help=helper, description=helper))
     add_machine_arguments(parser)
     _add_pattern_arguments(parser, "1-7")
+    _add_model_arguments(parser, Convention.THESIS)
     parser.add_argument("--search", metavar="ERROR",
                         help="search indexations and points for a pattern that sees this error "
                              "(e.g. EB0Z)")
@@ -202,6 +245,7 @@ def _register_identification(subparsers: argparse._SubParsersAction) -> None:
     parser = json_usage(subparsers.add_parser("identify", help=helper, description=helper))
     add_machine_arguments(parser)
     _add_pattern_arguments(parser, "1-7")
+    _add_model_arguments(parser, Convention.SURFACE)
     source = parser.add_mutually_exclusive_group(required=True)
     source.add_argument("--mismatches", metavar="CSV",
                         help="measured mismatches: pattern,component,mismatch (µm, µrad)")
@@ -210,6 +254,8 @@ def _register_identification(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--sigma", type=number("a finite uncertainty > 0 [µm]", above=0.0),
                         default=1.0, metavar="UM",
                         help="standard uncertainty of one measured mismatch [µm] (default 1)")
+    parser.add_argument("--accept-misfit", action="store_true",
+                        help="warn instead of refusing when χ² = Σ(r/σ)² is inconsistent with σ")
     parser.add_argument("-o", "--output", metavar="FILE.yaml",
                         help="write the identifiable errors as an error file compensate accepts")
     parser.add_argument("--json", action="store_true",
@@ -233,29 +279,51 @@ def parse_point(text: str, option: str = "--point") -> tuple[float, float, float
     return (values[0] / MM_PER_M, values[1] / MM_PER_M, values[2] / MM_PER_M)
 
 
+def _points(args: argparse.Namespace, count: int) -> list[tuple[float, float, float] | None]:
+    """``--point`` for each of ``count`` patterns [m] (None: the thesis's point)."""
+    given = [parse_point(text) for text in (args.point or [])]
+    if len(given) == count or (len(given) == 1 and not args.cut):
+        return given * (count // len(given)) if len(given) == 1 else given
+    if not given and not args.cut:
+        return [None] * count
+    raise InvalidOptionError("--point", " / ".join(args.point or []) or None,
+                             f"{count} workpiece point(s) 'X Y Z' [mm], one per pattern in "
+                             "order (the user pattern first)")
+
+
 def placed_patterns(args: argparse.Namespace) -> list[PlacedPattern]:
     """The patterns of ``--pattern`` at ``--point`` (or the thesis's) with ``--tool-length``
-    (or the thesis's, §4.5)."""
-    point = None if args.point is None else parse_point(args.point)
+    (or the thesis's, §4.5).
+
+    Raises:
+        InvalidOptionError: For no pattern, an empty ``--pattern``, the wrong number of
+            ``--point`` values, or a tool length outside (0, 1000] mm.
+    """
+    if args.patterns is not None and not args.patterns.strip():
+        raise InvalidOptionError("--pattern", args.patterns, "a pattern of Table 4-1 (1..7, "
+                                 "1-7, all)")
     own = user_pattern(args)
     selection = args.patterns or (None if own is not None else args.default_patterns)
     if selection is None and own is None:
         raise InvalidOptionError("--pattern", None, "a pattern of Table 4-1 (1..7, 1-7, all) "
                                  "or --user-pattern 'B1 C1 B2 C2'")
+    numbers = parse_pattern_selection(selection) if selection else ()
+    points = _points(args, len(numbers) + (own is not None))
+    length = None if args.tool_length is None else args.tool_length / MM_PER_M
+    if length is not None:
+        check_tool_length(length)
     placed = []
     if own is not None:
-        if point is None:
+        if points[0] is None:
             raise InvalidOptionError("--point", None, "the workpiece point 'X Y Z' [mm] of the "
                                      "user pattern")
-        length = None if args.tool_length is None else args.tool_length / MM_PER_M
-        placed.append(PlacedPattern(own, point, length if length is not None else
+        placed.append(PlacedPattern(own, points.pop(0), length if length is not None else
                                     _default_tool_length(args)))
-    for n in parse_pattern_selection(selection) if selection else ():
+    for n, point in zip(numbers, points, strict=True):
         pattern = thesis_pattern(n)
-        length = (THESIS_TOOL_LENGTHS[pattern.process] if args.tool_length is None
-                  else args.tool_length / MM_PER_M)
         where = point if point is not None else tuple(np.asarray(THESIS_POINTS_MM[n]) / MM_PER_M)
-        placed.append(PlacedPattern(pattern, where, length))
+        placed.append(PlacedPattern(pattern, where, THESIS_TOOL_LENGTHS[pattern.process]
+                                    if length is None else length))
     return placed
 
 
@@ -283,8 +351,17 @@ def machine_sets(args: argparse.Namespace) -> tuple[MachineSet, MachineSet | Non
 
 
 def sensitivity_document(delta: MismatchSensitivity, machines: MachineSet,
-                         actual: MachineSet | None) -> dict:
-    """The JSON object of one pattern (mm, deg, mm/mm, mm/rad; mismatches in µm, µrad)."""
+                         actual: MachineSet | None,
+                         prediction: MismatchSensitivity | None = None) -> dict:
+    """The JSON object of one pattern (mm, deg, mm/mm, mm/rad; mismatches in µm, µrad).
+
+    Args:
+        delta: ``ΔJ`` shown (the machine's minimal set of columns).
+        machines: The error-free machines.
+        actual: The machines with ``--errors``, or None.
+        prediction: ``ΔJ`` over every link error of ``--errors`` (:func:`prediction_names`),
+            used for the predicted mismatch (default ``delta``).
+    """
     pattern = delta.placed.pattern
     machine = machines.get(delta.placed.tool_length * MM_PER_M)
     rotary = machine.rotary
@@ -296,6 +373,7 @@ def sensitivity_document(delta: MismatchSensitivity, machines: MachineSet,
         "point": [v * MM_PER_M for v in delta.placed.point],
         "tool_length": delta.placed.tool_length * MM_PER_M,
         "axes": {"names": list(machine.axis_names), "halves": axes.tolist()},
+        "rotary_axes": [a.name for a in machine.axes if a.rotary],
         "convention": delta.convention.value,
         "units": {"delta_jacobian": "mm/mm, mm/rad (rows EXV..EZV); rad/mm, rad/rad (EAV..ECV)",
                   "predicted_mismatch": "um, urad"},
@@ -305,8 +383,12 @@ def sensitivity_document(delta: MismatchSensitivity, machines: MachineSet,
         "delta_jacobian": delta.in_thesis_units().tolist(),
     }
     if actual is not None:
+        prediction = prediction or delta
+        document["predicted_columns"] = list(prediction.names)
+        document["predicted_excludes_error_motions"] = sorted(actual.errors.error_motions)
         document["predicted_mismatch"] = dict(zip(
-            TWIST_NAMES, (delta.predict(actual.errors) * _TWIST_SCALE).tolist(), strict=True))
+            TWIST_NAMES, (prediction.predict(actual.errors) * _TWIST_SCALE).tolist(),
+            strict=True))
         exact = exact_mismatch(actual.get(delta.placed.tool_length * MM_PER_M), delta)
         document["exact_mismatch"] = dict(zip(TWIST_NAMES, (exact * _TWIST_SCALE).tolist(),
                                               strict=True))
@@ -315,7 +397,8 @@ def sensitivity_document(delta: MismatchSensitivity, machines: MachineSet,
 
 def _print_sensitivity(document: dict) -> None:
     first, second = document["indexations"]
-    print(f"pattern {document['pattern']} ({document['process']}): first half B/C "
+    rotary = "/".join(document["rotary_axes"])
+    print(f"pattern {document['pattern']} ({document['process']}): first half {rotary} "
           f"{first}, second half {second}; point {np.round(document['point'], 4).tolist()} mm, "
           f"tool length {document['tool_length']:g} mm; ΔJ ({document['convention']} "
           "convention, mm/mm, mm/rad)")
@@ -329,6 +412,10 @@ def _print_sensitivity(document: dict) -> None:
         exact = document["exact_mismatch"]
         print("predicted mismatch ΔJ·Ep (µm, µrad): " + ", ".join(
             f"{n} {predicted[n]:.3f} (exact {exact[n]:.3f})" for n in document["measured"]))
+        if document["predicted_excludes_error_motions"]:
+            print("  ΔJ·Ep holds the link errors only: the error motions of "
+                  f"{' '.join(document['predicted_excludes_error_motions'])} are in the exact "
+                  "mismatch, not in the prediction")
     print()
 
 
@@ -337,9 +424,17 @@ def run_mismatch(args: argparse.Namespace) -> int:
     """Print ΔJ (Eq. 4-4) and, with ``--errors``, the predicted mismatch (Eq. 4-7)."""
     placed = placed_patterns(args)
     machines, actual = machine_sets(args)
-    deltas = mismatch_sensitivities(machines, placed, convention=Convention(args.convention),
-                                    separation=args.separation / MM_PER_M)
-    documents = [sensitivity_document(d, machines, actual) for d in deltas]
+    convention, separation = Convention(args.convention), args.separation / MM_PER_M
+    deltas = mismatch_sensitivities(machines, placed, convention=convention,
+                                    separation=separation)
+    predictions: list[MismatchSensitivity | None] = [None] * len(deltas)
+    if actual is not None:
+        for k, p in enumerate(placed):
+            names = prediction_names(machines.get(p.tool_length * MM_PER_M), actual.errors)
+            predictions[k] = mismatch_sensitivities(machines, [p], names, convention=convention,
+                                                    separation=separation)[0]
+    documents = [sensitivity_document(d, machines, actual, e)
+                 for d, e in zip(deltas, predictions, strict=True)]
     if args.json:
         selection = (args.patterns or "").strip().lower()
         single = len(documents) == 1 and "," not in selection and "-" not in selection \
@@ -355,14 +450,17 @@ def run_mismatch(args: argparse.Namespace) -> int:
 
 def run_mismatch_program(args: argparse.Namespace) -> int:
     """Write the test part's programs and probing plan."""
+    placed = placed_patterns(args)
     name = args.machine_option or args.machine
     xacro = xacro_arguments(args)
     description = load_machine_description(name, xacro_args=xacro)
     errors = load_errors(args, description)
     machines = MachineSet(name, errors, xacro)
-    placed = placed_patterns(args)
-    options = SlotOptions(length=args.slot_length / MM_PER_M, depth=args.depth / MM_PER_M,
-                          spacing=args.spacing / MM_PER_M, feed=args.feed)
+    options = SlotOptions(
+        length=args.slot_length / MM_PER_M, depth=args.depth / MM_PER_M,
+        spacing=args.spacing / MM_PER_M, feed=args.feed, spindle=args.spindle,
+        work_offset=args.work_offset, probe_walls=args.probe_walls,
+        part_radius=None if args.part_radius is None else args.part_radius / MM_PER_M)
     inputs = {"the machine file": description.file,
               "--errors": None if args.errors is None or errors_disabled(args.errors)
               else args.errors,
@@ -540,9 +638,22 @@ def run_identify(args: argparse.Namespace) -> int:
     else:
         measured = evaluate_mismatches(read_probed_points(args.probed), _patterns(args),
                                        source=args.probed).measured("U")
-    deltas = mismatch_sensitivities(machines, placed, convention=Convention(args.convention),
+    convention = Convention(args.convention)
+    walls = sorted(p for p, c in measured if c != "EZV")
+    if args.probed and convention is Convention.THESIS and walls:
+        raise InvalidOptionError(
+            "--convention", convention.value, "surface with --probed: a probe measures the "
+            "step between the surfaces (Eq. 4-8), and the thesis convention's side-wall rows "
+            f"(patterns {', '.join(walls)}) are the sum of the halves' displacements")
+    deltas = mismatch_sensitivities(machines, placed, convention=convention,
                                     separation=args.separation / MM_PER_M)
-    result = identify(deltas, measured, sigma=args.sigma / UM_PER_M)
+    result = identify(deltas, measured, sigma=args.sigma / UM_PER_M,
+                      check_fit=not args.accept_misfit)
+    if args.output and not any(result.report.identifiable):
+        raise IdentificationError(
+            f"no link error is identifiable from the mismatches of {source}, so there is "
+            f"nothing to write to {args.output}", "measurements of patterns that observe an "
+            "error (machtool observability), or no -o")
     if args.output:
         dump_error_file(result.error_set(), args.output, machine=machines.description.robot.name,
                         description=f"link errors identified from the mismatches of {source}")
@@ -553,11 +664,16 @@ def run_identify(args: argparse.Namespace) -> int:
         rows.append({"name": name, "value": value * 1e6 if ok else None,
                      "uncertainty": u * 1e6 if ok else None, "unit": unit, "identifiable": ok})
     if args.json:
-        print(json.dumps({"source": source, "errors": rows, **_report_document(result.report),
+        print(json.dumps({"source": source, "convention": convention.value, "errors": rows,
+                          **_report_document(result.report),
                           "residuals_um": [r * UM_PER_M for r in result.residuals],
+                          "chi2": result.chi2, "degrees_of_freedom": result.dof,
+                          "p_value": result.p_value,
                           "output": args.output}, indent=1, allow_nan=False))
         return 0
-    print(f"machtool identify: {len(measured)} mismatches of {source}, σ = {args.sigma:g} µm")
+    print(f"machtool identify: {len(measured)} mismatches of {source}, σ = {args.sigma:g} µm, "
+          f"{convention.value} convention; χ² = {result.chi2:.4g} for {result.dof} degrees of "
+          f"freedom")
     for row in rows:
         shown = (f"{row['value']:10.2f} ± {row['uncertainty']:.2f} {row['unit']}"
                  if row["identifiable"] else "not identifiable")

@@ -25,6 +25,7 @@ Units: SI throughout (points [m], Jacobians [m/m], [m/rad], [rad/m], [rad/rad]);
 
 from __future__ import annotations
 
+import logging
 from collections.abc import Sequence
 from dataclasses import dataclass
 from enum import Enum
@@ -38,8 +39,15 @@ from machtool.exceptions import InvalidOptionError
 from machtool.machine import Machine
 from machtool.units import DEG_PER_RAD, MM_PER_M
 from machtool.validation._errors import PatternDefinitionError, UnreachableIndexationError
-from machtool.validation.patterns import PlacedPattern, Process
+from machtool.validation.patterns import Pattern, PlacedPattern, Process
 from machtool.volumetric import TWIST_NAMES
+
+logger = logging.getLogger(__name__)
+
+#: Rotary axes Table 4-1's indexations are written for (hu40t, SPEC §2).
+THESIS_ROTARY_AXES = ("B", "C")
+#: Largest tool length accepted [m].
+MAX_TOOL_LENGTH = 1.0
 
 #: Twist rows that are lengths (EXV, EYV, EZV).
 ROW_IS_LENGTH = np.array([True, True, True, False, False, False])
@@ -82,7 +90,21 @@ class MismatchSensitivity:
         return self.delta[[TWIST_NAMES.index(c) for c in components]]
 
     def predict(self, errors: ErrorSet) -> np.ndarray:
-        """Predicted mismatch ``δτ = ΔJ Ep`` (Eq. 4-7) [m, rad], (6,), to first order."""
+        """Predicted mismatch ``δτ = ΔJ Ep`` (Eq. 4-7) [m, rad], (6,), to first order.
+
+        Only the link errors that are columns enter; a warning names the non-zero link errors
+        of ``errors`` that are not (build ``ΔJ`` with ``names=`` them, see
+        :func:`prediction_names`) and says when error motions are left out (they are not in
+        ``ΔJ``; :func:`exact_mismatch` includes them).
+        """
+        ignored = ignored_errors(errors, self.names)
+        if ignored:
+            logger.warning("predicted mismatch of pattern %s: link error(s) %s are not columns "
+                           "of ΔJ and are left out", self.placed.pattern.name, " ".join(ignored))
+        if errors.error_motions:
+            logger.warning("predicted mismatch of pattern %s: the error motions of %s are not in "
+                           "ΔJ (link errors only); the exact mismatch includes them",
+                           self.placed.pattern.name, " ".join(errors.error_motions))
         return self.delta @ error_vector(errors, self.names)
 
     def in_thesis_units(self) -> np.ndarray:
@@ -97,6 +119,18 @@ def exact_mismatch(actual: Machine, delta: MismatchSensitivity) -> np.ndarray:
     t = actual.twists(delta.axes)
     turn = np.kron(np.eye(2), delta.turn) if delta.convention is Convention.SURFACE else np.eye(6)
     return delta.placed.pattern.projection() @ (t[0] - turn @ t[1])
+
+
+def ignored_errors(errors: ErrorSet, names: Sequence[str]) -> tuple[str, ...]:
+    """The non-zero link errors of ``errors`` that are not in ``names``."""
+    return tuple(n for n, v in errors.link_errors.items() if v != 0.0 and n not in names)
+
+
+def prediction_names(machine: Machine, errors: ErrorSet) -> tuple[str, ...]:
+    """Columns that hold every link error of ``errors``: the machine's minimal set (Eq. 4-3)
+    followed by the other link errors of the set, canonical names."""
+    columns = _column_names(machine, None)
+    return columns + tuple(n for n in errors.link_errors if n not in columns)
 
 
 def error_vector(errors: ErrorSet, names: Sequence[str]) -> np.ndarray:
@@ -138,9 +172,43 @@ def machine_for(machines: Machine | MachineSet, tool_length: float) -> Machine:
     return machines
 
 
+def check_rotary_axes(machine: Machine, pattern: Pattern) -> None:
+    """Table 4-1's patterns are B/C indexations: refuse them on other rotary axes.
+
+    Args:
+        machine: The machine.
+        pattern: The pattern (thesis patterns have a ``number``).
+
+    Raises:
+        PatternDefinitionError: For a thesis pattern on a machine whose rotary axes are not B
+            and C (naming them).
+    """
+    names = tuple(a.name for a in machine.axes if a.rotary)
+    if pattern.number is not None and names != THESIS_ROTARY_AXES:
+        raise PatternDefinitionError(
+            pattern.name, "Table 4-1's indexations are B/C values, and "
+            f"{machine.description.file} has the rotary axes {' '.join(names)}",
+            "a machine with rotary axes B and C (hu40t, xyzbc-trt), or --user-pattern with "
+            "this machine's axes")
+
+
+def check_tool_length(tool_length: float) -> None:
+    """Raises InvalidOptionError unless ``0 < tool_length <= MAX_TOOL_LENGTH`` [m]."""
+    if not np.isfinite(tool_length) or not 0.0 < tool_length <= MAX_TOOL_LENGTH:
+        raise InvalidOptionError("tool_length", tool_length * MM_PER_M,
+                                 f"a tool length in (0, {MAX_TOOL_LENGTH * MM_PER_M:g}] mm")
+
+
+def inverse_kinematics(machine: Machine, points: np.ndarray, rotary: np.ndarray) -> np.ndarray:
+    """Nominal inverse kinematics with floating-point warnings silenced: a result that is not
+    finite is reported by :func:`check_limits` (naming the axis) instead."""
+    with np.errstate(all="ignore"):
+        return machine.inverse_kinematics(points, rotary)
+
+
 def check_limits(machine: Machine, placed: PlacedPattern, half: int, q: np.ndarray) -> None:
     for axis, value in zip(machine.axes, q, strict=True):
-        if axis.lower - 1e-12 <= value <= axis.upper + 1e-12:
+        if np.isfinite(value) and axis.lower - 1e-12 <= value <= axis.upper + 1e-12:
             continue
         scale, unit = (DEG_PER_RAD, "deg") if axis.rotary else (MM_PER_M, "mm")
         raise UnreachableIndexationError(placed.pattern.name, half, axis.name, value * scale,
@@ -174,6 +242,8 @@ def halves_axes(machine: Machine, placed: Sequence[PlacedPattern], separation: f
     """
     n_rotary = int(np.count_nonzero(machine.rotary))
     for p in placed:
+        check_rotary_axes(machine, p.pattern)
+        check_tool_length(p.tool_length)
         if len(p.pattern.first) != n_rotary:
             names = " ".join(a.name for a in machine.axes if a.rotary)
             raise PatternDefinitionError(
@@ -181,17 +251,17 @@ def halves_axes(machine: Machine, placed: Sequence[PlacedPattern], separation: f
                 f"{n_rotary} per half, for the rotary axes {names} of {machine.description.file}")
     rotary = np.array([r for p in placed for r in (p.pattern.first, p.pattern.second)])
     W = np.repeat(np.array([p.point for p in placed]), 2, axis=0)
-    Q = machine.inverse_kinematics(W, rotary)
+    Q = inverse_kinematics(machine, W, rotary)
     if separation:
         R = machine.desired_cutter_locations(Q[0::2]).rotation  # (3, 3, k), first halves
         slots = np.array([p.pattern.slot_direction for p in placed])
         j = np.einsum("abk,kb->ka", R, slots)
         W[0::2] -= 0.5 * separation * j
         W[1::2] += 0.5 * separation * j
-        Q = machine.inverse_kinematics(W, rotary)
+        Q = inverse_kinematics(machine, W, rotary)
     lower = np.array([a.lower for a in machine.axes]) - 1e-12
     upper = np.array([a.upper for a in machine.axes]) + 1e-12
-    outside = np.flatnonzero(np.any((Q < lower) | (Q > upper), axis=1))
+    outside = np.flatnonzero(np.any(~np.isfinite(Q) | (Q < lower) | (Q > upper), axis=1))
     if outside.size:
         row = int(outside[0])
         check_limits(machine, placed[row // 2], row % 2 + 1, Q[row])
@@ -294,6 +364,8 @@ def mismatch_sensitivity(machines: Machine | MachineSet, placed: PlacedPattern,
                                   separation=separation)[0]
 
 
-__all__ = ["Convention", "MismatchSensitivity", "check_limits", "check_tool_axes", "error_vector",
-           "exact_mismatch", "half_axes", "halves_axes", "machine_for", "mismatch_sensitivities",
-           "mismatch_sensitivity", "name_is_length", "to_thesis_units"]
+__all__ = ["MAX_TOOL_LENGTH", "THESIS_ROTARY_AXES", "Convention", "MismatchSensitivity",
+           "check_limits", "check_rotary_axes", "check_tool_axes", "check_tool_length",
+           "error_vector", "exact_mismatch", "half_axes", "halves_axes", "ignored_errors",
+           "inverse_kinematics", "machine_for", "mismatch_sensitivities", "mismatch_sensitivity",
+           "name_is_length", "prediction_names", "to_thesis_units"]

@@ -34,6 +34,7 @@ import io
 import math
 import os
 import re
+import stat
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
@@ -49,6 +50,8 @@ from machtool.volumetric import TWIST_NAMES
 #: Surface → (twist component, row of the feature rotation).
 SURFACES: Mapping[str, tuple[str, int]] = {"bottom": ("EZV", 2), "wall": ("EXV", 0)}
 REQUIRED_COLUMNS = ("slot", "half", "point", "x", "y", "z")
+#: Largest probed-points or mismatches file read [bytes].
+MAX_FILE_BYTES = 16 * 1024 * 1024
 _SLOT = re.compile(r"^(?P<pattern>.+?)(?P<slot>[RUC])$")
 _POINT = re.compile(r"^(?P<surface>bottom|wall)-(?P<n>\d+)$")
 
@@ -179,32 +182,74 @@ def _parse_row(row: Mapping[str, str], file: str, line: int) -> ProbedPoint:
                        (position[0], position[1], position[2]), line)
 
 
+def read_text(path: str | os.PathLike[str], what: str) -> str:
+    """The text of a CSV input file: a regular file of at most :data:`MAX_FILE_BYTES`, UTF-8
+    (a byte-order mark is dropped).
+
+    Args:
+        path: The file.
+        what: What it should be, for messages (``"a CSV file of probed points"``).
+
+    Raises:
+        ProbeFileError: For a missing or unreadable file, a device, FIFO or directory, a file
+            larger than the cap, or text that is not UTF-8.
+    """
+    file = os.fspath(path)
+    try:
+        regular = stat.S_ISREG(os.stat(file).st_mode)  # before open: a FIFO would block it
+        if regular:
+            with open(file, "rb") as stream:
+                data = stream.read(MAX_FILE_BYTES + 1)
+    except OSError as error:
+        raise ProbeFileError(file, 0, f"cannot be read: {error.strerror}", what) from None
+    if not regular:
+        raise ProbeFileError(file, 0, "is not a regular file (a device, FIFO or directory)",
+                             what)
+    if len(data) > MAX_FILE_BYTES:
+        raise ProbeFileError(file, 0, f"larger than {MAX_FILE_BYTES} bytes",
+                             what + f" of at most {MAX_FILE_BYTES} bytes")
+    try:
+        return data.decode("utf-8-sig")
+    except UnicodeDecodeError as error:
+        raise ProbeFileError(file, 0, f"not UTF-8 text (byte {error.start})", what) from None
+
+
 def read_probed_points(path: str | os.PathLike[str]) -> tuple[ProbedPoint, ...]:
     """Read a probed-points CSV file (module docstring).
 
     Raises:
-        ProbeFileError: For a missing file or column, or a bad value (naming file, line, column).
+        ProbeFileError: For a missing file or column, a file that is not a regular file or is
+            too large (:func:`read_text`), a bad value (naming file, line, column), or a
+            (slot, half, point) given twice.
     """
     file = os.fspath(path)
-    try:
-        with open(file, encoding="utf-8", newline="") as stream:
-            text = stream.read()
-    except OSError as error:
-        raise ProbeFileError(file, 0, f"cannot be read: {error.strerror}",
-                             "a CSV file of probed points") from None
-    return parse_probed_points(text, file)
+    return parse_probed_points(read_text(file, "a CSV file of probed points"), file)
 
 
 def parse_probed_points(text: str, file: str = "<string>") -> tuple[ProbedPoint, ...]:
-    """Parse the text of a probed-points CSV file (:func:`read_probed_points`)."""
-    reader = csv.DictReader(io.StringIO(text))
+    """Parse the text of a probed-points CSV file (:func:`read_probed_points`).
+
+    Raises:
+        ProbeFileError: See :func:`read_probed_points`.
+    """
+    reader = csv.DictReader(io.StringIO(text.removeprefix("\ufeff")))
     header = [h.strip() for h in (reader.fieldnames or [])]
     missing = [c for c in REQUIRED_COLUMNS if c not in header]
     if missing:
         raise ProbeFileError(file, 1, f"missing column(s) {', '.join(missing)}",
                              "a header with " + ", ".join(REQUIRED_COLUMNS))
     reader.fieldnames = header
-    points = [_parse_row(row, file, reader.line_num) for row in reader]
+    points = []
+    seen: dict[tuple[str, str, int, str], int] = {}
+    for row in reader:
+        point = _parse_row(row, file, reader.line_num)
+        key = (point.pattern, point.slot, point.half, point.label)
+        if key in seen:
+            raise ProbeFileError(file, point.line, f"slot {point.pattern}{point.slot} half "
+                                 f"{point.half} point {point.label} given twice (first on line "
+                                 f"{seen[key]})", "one row per slot, half and point")
+        seen[key] = point.line
+        points.append(point)
     if not points:
         raise ProbeFileError(file, 0, "no probed points", "one row per probed point")
     return tuple(points)
@@ -311,12 +356,7 @@ def read_mismatches(path: str | os.PathLike[str]) -> dict[tuple[str, str], float
             finite number, or a (pattern, component) given twice.
     """
     file = os.fspath(path)
-    try:
-        with open(file, encoding="utf-8", newline="") as stream:
-            text = stream.read()
-    except OSError as error:
-        raise ProbeFileError(file, 0, f"cannot be read: {error.strerror}",
-                             "a CSV file of mismatches") from None
+    text = read_text(file, "a CSV file of mismatches")
     reader = csv.DictReader(io.StringIO(text))
     header = [h.strip() for h in (reader.fieldnames or [])]
     missing = [c for c in ("pattern", "component", "mismatch") if c not in header]
@@ -400,6 +440,7 @@ def plot_evaluation(evaluation: MismatchEvaluation, path: str | os.PathLike[str]
         files.open(path, newline="", encoding="latin-1").write(data.decode("latin-1"))
 
 
-__all__ = ["REQUIRED_COLUMNS", "SURFACES", "MismatchEvaluation", "PatternResult", "ProbedPoint",
-           "SlotMismatch", "evaluate_mismatches", "format_evaluation", "parse_probed_points",
-           "plot_evaluation", "read_mismatches", "read_probed_points"]
+__all__ = ["MAX_FILE_BYTES", "REQUIRED_COLUMNS", "SURFACES", "MismatchEvaluation",
+           "PatternResult", "ProbedPoint", "SlotMismatch", "evaluate_mismatches",
+           "format_evaluation", "parse_probed_points", "plot_evaluation", "read_mismatches",
+           "read_probed_points", "read_text"]

@@ -22,11 +22,13 @@ spaces are computed with every error in µm or µrad and every row in µm or µr
 
 from __future__ import annotations
 
+import logging
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg
+import scipy.stats
 
 from machtool.errors.catalogue import link_error_names, parse_error_name
 from machtool.errors.errorset import ErrorSet
@@ -39,6 +41,8 @@ from machtool.validation.delta_jacobian import (
 )
 from machtool.validation.patterns import Pattern, PlacedPattern, Process
 from machtool.volumetric import TWIST_NAMES
+
+logger = logging.getLogger(__name__)
 
 #: Pose errors of the workpiece frame W (a twist in W) and of the tool frame t (in t).
 WORKPIECE_ERROR_NAMES = ("EXW", "EYW", "EZW", "EAW", "EBW", "ECW")
@@ -442,6 +446,10 @@ class Identification:
         report: Observability of the stacked rows.
         residuals: Measured minus fitted mismatches [m], per row.
         sigma: Standard uncertainty of one measured mismatch [m].
+        chi2: ``Σ (residual / σ)²`` [-].
+        dof: Degrees of freedom, rows minus rank [-].
+        p_value: Probability of a χ² at least this large if the model and σ are right (1.0
+            without degrees of freedom).
     """
 
     names: tuple[str, ...]
@@ -450,6 +458,9 @@ class Identification:
     report: ObservabilityReport
     residuals: tuple[float, ...]
     sigma: float
+    chi2: float = 0.0
+    dof: int = 0
+    p_value: float = 1.0
 
     def error_set(self, *, identifiable_only: bool = True) -> ErrorSet:
         """The estimates as an error set (``compensate`` accepts its file); errors that are not
@@ -459,20 +470,31 @@ class Identification:
         return ErrorSet(link_errors=values)
 
 
+#: Below this χ² p-value the fit is refused (:func:`identify`).
+MIN_P_VALUE = 1e-6
+
+
 def identify(sensitivities: Sequence[MismatchSensitivity],
-             measured: Mapping[tuple[str, str], float], *, sigma: float = 1e-6
-             ) -> Identification:
+             measured: Mapping[tuple[str, str], float], *, sigma: float = 1e-6,
+             check_fit: bool = True) -> Identification:
     """Least squares link errors from measured mismatches (Eq. 4-7 inverted).
 
+    The covariance of the estimates is ``σ² (ΔJᵀΔJ)⁺`` (uncertainties: the square roots of its
+    diagonal). The fit is checked: with ``χ² = Σ (r/σ)²`` far above its degrees of freedom
+    (p-value below :data:`MIN_P_VALUE`) the model (the link errors, the convention of ``ΔJ``)
+    does not explain the measurements at ``σ``, and the estimates are not to be trusted.
+
     Args:
-        sensitivities: ``ΔJ`` of the patterns measured.
+        sensitivities: ``ΔJ`` of the patterns measured (for probed slots, Eq. 4-8 measures the
+            SURFACE convention's step).
         measured: (pattern name, component) → measured mismatch [m] (or [rad]); Eq. 4-8's
             value of the uncompensated slots.
         sigma: Standard uncertainty of each measured mismatch [m].
+        check_fit: Refuse a fit inconsistent with ``σ``; False logs a warning instead.
 
     Raises:
-        IdentificationError: For a measurement of a pattern or component not given, or no
-            measurement.
+        IdentificationError: For a measurement of a pattern or component not given, no
+            measurement, or (with ``check_fit``) a χ² inconsistent with ``σ``.
     """
     if not np.isfinite(sigma) or sigma <= 0:
         raise IdentificationError(f"sigma {sigma!r}", "a finite uncertainty > 0 [m]")
@@ -497,11 +519,24 @@ def identify(sensitivities: Sequence[MismatchSensitivity],
     covariance = sigma ** 2 * (Vt[:r].T / s[:r] ** 2) @ Vt[:r]
     uncertainty = np.where(report.identifiable, np.sqrt(np.clip(np.diag(covariance), 0, None)),
                            np.inf)
+    residuals = b - A @ x
+    chi2, dof = float(np.sum((residuals / sigma) ** 2)), len(b) - r
+    p_value = float(scipy.stats.chi2.sf(chi2, dof)) if dof > 0 else 1.0
+    if p_value < MIN_P_VALUE:
+        worst = int(np.argmax(np.abs(residuals)))
+        reason = (f"the fit does not explain the measurements at σ = {sigma * 1e6:g} µm: χ² = "
+                  f"{chi2:.4g} for {dof} degrees of freedom (p = {p_value:.2g}), largest "
+                  f"residual {residuals[worst] * 1e6:.4g} µm ({labels[worst]})")
+        valid = ("sensitivities of the convention the data were measured in (probed slots: "
+                 "surface), the errors that cause the mismatches, or a larger σ")
+        if check_fit:
+            raise IdentificationError(reason, valid)
+        logger.warning("%s; check %s", reason, valid)
     return Identification(names, tuple(x.tolist()), tuple(uncertainty.tolist()), report,
-                          tuple((b - A @ x).tolist()), sigma)
+                          tuple(residuals.tolist()), sigma, chi2, dof, p_value)
 
 
-__all__ = ["TOOL_ERROR_NAMES", "WORKPIECE_ERROR_NAMES", "Identification", "MinimalSet",
-           "ObservabilityReport", "ObservableSearch", "candidate_patterns", "identify", "iso_order",
-           "minimal_link_errors", "observability", "search_observable", "setup_sensitivities",
-           "stack_rows"]
+__all__ = ["MIN_P_VALUE", "TOOL_ERROR_NAMES", "WORKPIECE_ERROR_NAMES", "Identification",
+           "MinimalSet", "ObservabilityReport", "ObservableSearch", "candidate_patterns",
+           "identify", "iso_order", "minimal_link_errors", "observability", "search_observable",
+           "setup_sensitivities", "stack_rows"]

@@ -13,16 +13,27 @@ Geometry in the workpiece frame W (SPEC §2): ``ĵ`` the slot direction and ``k�
 (pointing out of the material, into the spindle) of the first half, ``î = ĵ × k̂`` the side wall's
 normal. The pattern's point is the tool tip at the slot bottom where the halves meet.
 
-Probing plan (Fig. 4-9): two points per half on the bottom (and, for end-mill slots, two on the
-side wall at ``+r î``, half the depth below the top), outside the area A of half-width
+Probing plan (Fig. 4-9): two points per half on the bottom (and, with
+:attr:`SlotOptions.probe_walls`, two on the side wall at ``+r î``, half the depth above the
+bottom, which needs a slot at least twice as deep as the stylus radius so that the stylus
+touches the wall with its equator clear of the bottom), outside the area A of half-width
 ``excluded`` around the meeting point, where the second half's cut overlaps the first. Every
 slot of a pattern is probed with the pattern's first indexation (one indexation, a few
 millimetres of linear motion, §4.7): the plan lists the machine X Y Z [mm] of the nominal contact
 points at that indexation, and the probed-points file gives the measured ones in the same
 coordinates (the mismatch of Eq. 4-8 is a difference of them along the surface's normal).
 
+Only end-mill slots are generated (:attr:`Process.END_MILL_SLOT`, patterns 1-5): the halves of a
+flank pattern (6, 7) have opposite tool axes, and cutting with the tool's side on a wall from both
+sides of the part is not modelled, so :func:`build_test_part` refuses them. Each half approaches,
+plunges and retracts along its own tool axis.
+
+The programs select a work offset (G54 by default) and start the spindle (``S… M3``, 5000 rpm as
+§4.5) after every tool change, and stop it (``M5``) before the end.
+
 The rapid retract before an indexation goes to a Z above a sphere about the W origin (on the
-rotary axes) holding every slot, plus ``safe_height``, so the table turns clear of the tool.
+rotary axes) holding every slot and the part's envelope (:attr:`SlotOptions.part_radius`: the
+blank and its fixture), plus ``safe_height``, so the table turns clear of the tool.
 This assumes, as for hu40t (SPEC §2), that the tool axis is the machine's +Z and that the W
 origin lies on the rotary axes; check the programs (``machtool verify``, a dry run) on other
 machines.
@@ -33,6 +44,7 @@ Units: lengths [m] in the core, written in mm and degrees (G21).
 from __future__ import annotations
 
 import io
+import logging
 import os
 import tempfile
 from collections.abc import Sequence
@@ -44,13 +56,27 @@ import numpy as np
 from machtool.atomic import AtomicFiles, check_outputs
 from machtool.ephemeral import EphemeralOptions, EphemeralSummary, MachineSet, compensate_program
 from machtool.exceptions import InvalidOptionError
+from machtool.gcode.writer import format_number
 from machtool.machine import Machine
 from machtool.units import DEG_PER_RAD, MM_PER_M
-from machtool.validation.delta_jacobian import check_limits, machine_for
+from machtool.validation._errors import PatternDefinitionError
+from machtool.validation.delta_jacobian import (
+    check_limits,
+    check_rotary_axes,
+    inverse_kinematics,
+    machine_for,
+)
 from machtool.validation.patterns import PlacedPattern, Process
+
+logger = logging.getLogger(__name__)
 
 #: Slots of one pattern (Fig. 4-4) and their offsets along î, in units of the slot spacing.
 SLOTS = (("R", -1.0), ("U", 0.0), ("C", 1.0))
+#: Largest cutting feed accepted [mm/min] and spindle speed [rpm].
+MAX_FEED = 20000.0
+MAX_SPINDLE = 60000.0
+#: Work offsets a program may select.
+WORK_OFFSETS = ("G54", "G55", "G56", "G57", "G58", "G59")
 #: Columns of the probing plan (and of a probed-points file, whose first six they are).
 PLAN_COLUMNS = ("slot", "half", "point", "x", "y", "z", "nx", "ny", "nz", "b", "c")
 
@@ -71,6 +97,13 @@ class SlotOptions:
         probe_pitch: Distance between the two probed points of a half [m].
         stylus_radius: Probe stylus radius [m] (§4.7: 6 mm stylus); the probed points keep it
             inside their half.
+        probe_walls: Plan two side-wall points per half (EXV); needs ``depth >= 2 ×
+            stylus_radius`` (the stylus touches the wall at half the depth, its ball clear of
+            the bottom). The thesis roughs its slots deeper first (§4.5); that is not generated.
+        spindle: Spindle speed [rpm] (§4.5: 5000), started with M3 after each tool change.
+        work_offset: Work offset selected at the start (G54..G59).
+        part_radius: Radius [m] of a sphere about the W origin holding the blank and its
+            fixture; the safe height is above it (and above the slots). None: the slots only.
     """
 
     length: float = 0.030
@@ -83,14 +116,31 @@ class SlotOptions:
     excluded: float = 0.005
     probe_pitch: float = 0.004
     stylus_radius: float = 0.003
+    probe_walls: bool = False
+    spindle: float = 5000.0
+    work_offset: str = "G54"
+    part_radius: float | None = None
 
     def __post_init__(self) -> None:
         for name in ("length", "depth", "spacing", "tool_diameter", "clearance", "safe_height",
-                     "feed", "excluded", "probe_pitch", "stylus_radius"):
+                     "feed", "excluded", "probe_pitch", "stylus_radius", "spindle") + (
+                         ("part_radius",) if self.part_radius is not None else ()):
             value = getattr(self, name)
             if not isinstance(value, (int, float)) or not np.isfinite(value) or value <= 0:
                 raise InvalidOptionError(name, value, "a finite number > 0 (lengths [m], "
-                                         "feed [mm/min])")
+                                         "feed [mm/min], spindle [rpm])")
+        if self.feed > MAX_FEED:
+            raise InvalidOptionError("feed", self.feed, f"a cutting feed <= {MAX_FEED:g} mm/min")
+        if self.spindle > MAX_SPINDLE:
+            raise InvalidOptionError("spindle", self.spindle,
+                                     f"a spindle speed <= {MAX_SPINDLE:g} rpm")
+        if self.work_offset not in WORK_OFFSETS:
+            raise InvalidOptionError("work_offset", self.work_offset, " ".join(WORK_OFFSETS))
+        if self.probe_walls and self.depth < 2 * self.stylus_radius:
+            raise InvalidOptionError(
+                "depth", self.depth, f"at least 2 × the stylus radius = "
+                f"{2 * self.stylus_radius * MM_PER_M:g} mm to probe the side walls (the stylus "
+                "touches the wall at half the depth, clear of the bottom), or no wall probing")
         farthest = self.excluded + self.probe_pitch + self.stylus_radius
         if farthest > self.length / 2:
             raise InvalidOptionError(
@@ -127,9 +177,12 @@ class TestPart:
     tool_table: dict[int, float] = field(default_factory=dict)
 
 
-def _frame(machine: Machine, placed: PlacedPattern) -> np.ndarray:
-    """Columns î, ĵ, k̂ of the feature frame in W (first half's tool frame), (3, 3)."""
-    q = machine.inverse_kinematics(np.asarray(placed.point), np.asarray(placed.pattern.first))
+def _frame(machine: Machine, placed: PlacedPattern,
+           rotary: Sequence[float] | None = None) -> np.ndarray:
+    """Columns î, ĵ, k̂ of the feature frame in W, (3, 3): in the tool frame of the indexation
+    ``rotary`` (default the first half's)."""
+    rotary = placed.pattern.first if rotary is None else rotary
+    q = inverse_kinematics(machine, np.asarray(placed.point), np.asarray(rotary))
     R_dcl = machine.desired_cutter_locations(q[None]).rotation[:, :, 0]
     return R_dcl @ placed.pattern.feature_rotation().T
 
@@ -137,13 +190,22 @@ def _frame(machine: Machine, placed: PlacedPattern) -> np.ndarray:
 def _half_moves(machine: Machine, placed: PlacedPattern, centre: np.ndarray, frame: np.ndarray,
                 half: int, rotary: Sequence[float], options: SlotOptions, label: str
                 ) -> list[Move]:
-    """Approach, plunge, cut towards the meeting point, retract: one half of one slot."""
-    j, k = frame[:, 1], frame[:, 2]
+    """Approach, plunge, cut towards the meeting point, retract: one half of one slot.
+
+    The approach and retract are along the half's own tool axis ``k`` (out of the material);
+    the slot runs along the first half's ``ĵ`` (``frame``), the same line for both halves.
+    """
+    j = frame[:, 1]
+    k = _frame(machine, placed, rotary)[:, 2]
+    if float(k @ frame[:, 2]) < 1.0 - 1e-9:
+        raise PatternDefinitionError(
+            placed.pattern.name, "the halves' tool axes differ: the test-part generator cuts "
+            "end-mill slots only", "a pattern whose halves share the tool axis")
     sign = -1.0 if half == 1 else 1.0
     start = centre + sign * 0.5 * options.length * j
     surface = options.depth + options.clearance
     points = np.array([start + surface * k, start, centre, centre + surface * k])
-    Q = machine.inverse_kinematics(points, np.tile(np.asarray(rotary), (4, 1)))
+    Q = inverse_kinematics(machine, points, np.tile(np.asarray(rotary), (4, 1)))
     for q in Q:
         check_limits(machine, placed, half, q)
     return [Move(Q[0], True, f"{label} HALF {half}: APPROACH"), Move(Q[1], False, "PLUNGE"),
@@ -162,8 +224,8 @@ def _slot_moves(machine: Machine, placed: PlacedPattern, slot: str, offset: floa
 
 
 def _number(value: float, decimals: int) -> str:
-    text = f"{value:.{decimals}f}"
-    return "0." if text.strip("-0.") == "" else text.rstrip("0")
+    """A G-code number (``12.5``, ``90.``, never ``-0``; GcodeError if not finite)."""
+    return format_number(value, decimals, strip_zeros=True, trailing_dot=True)
 
 
 def _axis_words(machine: Machine, q: np.ndarray, which: Sequence[int]) -> str:
@@ -182,9 +244,10 @@ def _program(machine: Machine, groups: Sequence[tuple[int, float, list[Move]]], 
     rotary = [k for k, a in enumerate(machine.axes) if a.rotary]
     z = next(k for k in linear if machine.axes[k].name == "Z")
     out = io.StringIO()
-    out.write(f"%\nO4001 ({title})\nG21 G90 G94 G17 G40 G80\n")
+    out.write(f"%\nO4001 ({title})\nG21 G90 G94 G17 G40 G80 {options.work_offset}\n")
     for tool, length, moves in groups:
-        out.write(f"(TOOL {tool}: LENGTH {length:g} MM)\nT{tool} M6\nG43 H{tool}\n")
+        out.write(f"(TOOL {tool}: LENGTH {length:g} MM)\nT{tool} M6\nG43 H{tool}\n"
+                  f"S{round(options.spindle)} M3\n")
         for move in moves:
             if move.comment.endswith("APPROACH"):
                 out.write(f"({move.comment})\n")
@@ -198,14 +261,40 @@ def _program(machine: Machine, groups: Sequence[tuple[int, float, list[Move]]], 
             feed = f" F{_number(options.feed, 1)}" if move.comment == "PLUNGE" else ""
             out.write(f"G1 {_axis_words(machine, move.axes, linear)}{feed}\n")
         out.write(f"G0 Z{_number(safe * MM_PER_M, 4)}\nG49\n")
-    out.write("M30\n%\n")
+    out.write("M5\nM30\n%\n")
     return out.getvalue()
 
 
+def _extent(options: SlotOptions) -> float:
+    """Radius about a pattern's point of a sphere holding its three slots [m]."""
+    return float(np.hypot(options.length / 2 + options.tool_diameter,
+                          options.spacing + options.tool_diameter))
+
+
 def _radius(placed: Sequence[PlacedPattern], options: SlotOptions) -> float:
-    """Radius about the W origin of a sphere holding every slot of the part [m]."""
-    margin = options.length / 2 + options.spacing + options.tool_diameter + options.clearance
-    return max(float(np.linalg.norm(p.point)) for p in placed) + margin
+    """Radius about the W origin of a sphere holding every slot and the part's envelope [m]."""
+    slots = max(float(np.linalg.norm(p.point)) for p in placed) + _extent(options) \
+        + options.clearance
+    return max(slots, options.part_radius or 0.0)
+
+
+def check_separate_slots(placed: Sequence[PlacedPattern], options: SlotOptions) -> None:
+    """The slots of different patterns must not overlap (each pattern's R, U, C slots lie
+    within :func:`_extent` of its point).
+
+    Raises:
+        InvalidOptionError: For two patterns closer than twice that extent (naming them).
+    """
+    extent = _extent(options)
+    for a, first in enumerate(placed):
+        for second in placed[a + 1:]:
+            distance = float(np.linalg.norm(np.subtract(first.point, second.point)))
+            if distance < 2 * extent:
+                raise InvalidOptionError(
+                    "point", f"patterns {first.pattern.name} and {second.pattern.name} "
+                    f"{distance * MM_PER_M:.2f} mm apart",
+                    f"points at least {2 * extent * MM_PER_M:.1f} mm apart, so that their "
+                    "slots do not overlap (one point per pattern)")
 
 
 def _probe_rows(machine: Machine, placed: PlacedPattern, options: SlotOptions
@@ -219,8 +308,8 @@ def _probe_rows(machine: Machine, placed: PlacedPattern, options: SlotOptions
     rotary = np.asarray(pattern.first)
     R = pattern.feature_rotation()
     surfaces = [("bottom", np.zeros(3), R[2])]
-    if pattern.process is Process.END_MILL_SLOT:
-        surfaces.append(("wall", 0.5 * options.tool_diameter * i - 0.5 * options.depth * k,
+    if options.probe_walls:  # half the depth above the bottom (k points out of the material)
+        surfaces.append(("wall", 0.5 * options.tool_diameter * i + 0.5 * options.depth * k,
                          -R[0]))
     linear = [machine.axis_names.index(a) for a in ("X", "Y", "Z")]
     labels, points, normals = [], [], []
@@ -233,7 +322,7 @@ def _probe_rows(machine: Machine, placed: PlacedPattern, options: SlotOptions
                     labels.append((f"{pattern.name}{slot}", half, f"{name}-{n}"))
                     points.append(centre + shift + sign * (distance + options.stylus_radius) * j)
                     normals.append(normal)
-    Q = machine.inverse_kinematics(np.array(points), np.tile(rotary, (len(points), 1)))
+    Q = inverse_kinematics(machine, np.array(points), np.tile(rotary, (len(points), 1)))
     for q in Q:
         check_limits(machine, placed, 1, q)
     angles = (rotary * DEG_PER_RAD).tolist()
@@ -253,9 +342,21 @@ def build_test_part(machines: Machine | MachineSet, placed: Sequence[PlacedPatte
 
     Raises:
         UnreachableIndexationError: If a move leaves the axis limits (naming the half and axis).
-        InvalidOptionError: For inconsistent options.
+        PatternDefinitionError: For a flank pattern (not generated: module docstring), or a
+            thesis pattern on a machine whose rotary axes are not B and C.
+        InvalidOptionError: For inconsistent options, or slots of two patterns that overlap.
     """
     options = options or SlotOptions()
+    if not placed:
+        raise InvalidOptionError("placed", "()", "one or more placed patterns")
+    for p in placed:
+        if p.pattern.process is not Process.END_MILL_SLOT:
+            raise PatternDefinitionError(
+                p.pattern.name, "a flank pattern: its halves have opposite tool axes and "
+                "flank cutting (the tool's side on the wall, from both sides) is not generated",
+                "end-mill-slot patterns (1-5, or a user pattern with process end-mill-slot)")
+        check_rotary_axes(machine_for(machines, p.tool_length), p.pattern)
+    check_separate_slots(placed, options)
     lengths = sorted({p.tool_length for p in placed})
     tools = {length: n for n, length in enumerate(lengths, 1)}
     ru: list[tuple[int, float, list[Move]]] = []

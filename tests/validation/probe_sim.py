@@ -1,0 +1,45 @@
+"""A probe simulated on the actual machine (shared by the validation tests): the actual tool tip
+of the half that cut each planned point, seen in the probing coordinates (first indexation),
+displaces the nominal contact point."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+
+import numpy as np
+
+from machtool.ephemeral import MachineSet
+from machtool.errors.errorset import ErrorSet
+from machtool.validation import PlacedPattern
+from machtool.validation.programs import PLAN_COLUMNS
+
+
+def plan_csv(rows: Sequence[Sequence[object]]) -> str:
+    """CSV text of plan rows (header :data:`PLAN_COLUMNS`)."""
+    return ",".join(PLAN_COLUMNS) + "\n" + "\n".join(",".join(map(str, r)) for r in rows) + "\n"
+
+
+def simulate_probe(machines: MachineSet, errors: ErrorSet, plan: Sequence[Sequence[object]],
+                   placed: Mapping[str, PlacedPattern]
+                   ) -> tuple[list[list[object]], dict[tuple[str, str], list[np.ndarray]]]:
+    """Probed rows [mm] of ``plan`` on the machine with ``errors``, and the nominal contact points
+    in W [m] of each U slot's second half by (pattern, surface)."""
+    rows, centres = [], {}
+    actuals: dict[float, object] = {}
+    for row in plan:
+        name, slot, half = str(row[0])[:-1], str(row[0])[-1], int(row[1])
+        p = placed[name]
+        length = round(p.tool_length * 1e3, 6)
+        nominal = machines.get(length)
+        actual = actuals.setdefault(length, nominal.with_errors(errors))
+        rotary = p.pattern.first if (slot == "R" or half == 1) else p.pattern.second
+        q_probe = np.r_[np.array(row[3:6], float) * 1e-3, p.pattern.first]
+        R1, w = nominal.tool_in_workpiece(q_probe[None], actual=False)
+        q_cut = nominal.inverse_kinematics(w[0], np.asarray(rotary))
+        _, p_nominal = nominal.tool_in_workpiece(q_cut[None], actual=False)
+        _, p_actual = actual.tool_in_workpiece(q_cut[None])
+        shift = R1[0].T @ (p_actual[0] - p_nominal[0])
+        if slot == "U" and half == 2:
+            centres.setdefault((name, str(row[2]).split("-")[0]), []).append(w[0])
+        rows.append([*row[:3], *((np.array(row[3:6], float) + shift * 1e3).tolist()), *row[6:]])
+    return rows, centres
