@@ -33,7 +33,7 @@ from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from types import TracebackType
-from typing import TextIO
+from typing import IO, BinaryIO, TextIO
 
 from machtool.exceptions import OutputFileError
 
@@ -232,7 +232,7 @@ class _Pending:
     given: str
     target: Path
     temporary: Path | None
-    stream: TextIO | None = None
+    stream: IO | None = None
 
 
 class AtomicFiles:
@@ -254,7 +254,7 @@ class AtomicFiles:
 
     def open(self, path: PathLike, *, newline: str | None = None,
              encoding: str = "utf-8") -> TextIO:
-        """Open a temporary file for ``path`` (checked by :func:`output_target`).
+        """Open a temporary text file for ``path`` (checked by :func:`output_target`).
 
         Args:
             path: The target file; a symbolic link is followed (its target is written).
@@ -267,6 +267,17 @@ class AtomicFiles:
         Raises:
             OutputFileError: If the target is refused or the temporary file cannot be created.
         """
+        entry, descriptor = self._create(path)
+        entry.stream = os.fdopen(descriptor, "w", encoding=encoding, newline=newline)
+        return entry.stream
+
+    def open_binary(self, path: PathLike) -> BinaryIO:
+        """Open a temporary binary file for ``path`` (a PNG), as :meth:`open` does."""
+        entry, descriptor = self._create(path)
+        entry.stream = os.fdopen(descriptor, "wb")
+        return entry.stream
+
+    def _create(self, path: PathLike) -> tuple[_Pending, int]:
         given = os.fspath(path)
         target = output_target(given)
         entry = _Pending(given, target, target.with_name(f".{target.name}.{uuid.uuid4().hex}.tmp"))
@@ -277,8 +288,7 @@ class AtomicFiles:
         except OSError as error:
             self._files.remove(entry)
             raise OutputFileError(given, error.strerror or str(error), _VALID_TARGET) from error
-        entry.stream = os.fdopen(descriptor, "w", encoding=encoding, newline=newline)
-        return entry.stream
+        return entry, descriptor
 
     def __enter__(self) -> AtomicFiles:
         return self

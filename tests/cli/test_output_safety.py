@@ -249,3 +249,21 @@ def test_closed_pipe_before_any_output(tmp_path: Path) -> None:
                          tmp_path, read=0)
     assert done.returncode == 141, done.stderr
     assert done.stderr == ""
+
+
+def test_binary_outputs_are_written_atomically(tmp_path) -> None:
+    """``AtomicFiles.open_binary`` (PNG plots): the bytes as given, nothing before the commit,
+    no temporary file after an error."""
+    from machtool.atomic import AtomicFiles
+
+    data = bytes(range(256)) * 3 + b"\r\n\n\r"
+    target = tmp_path / "plot.png"
+    with AtomicFiles() as files:
+        files.open_binary(target).write(data)
+        assert not target.exists()
+    assert target.read_bytes() == data
+    with pytest.raises(RuntimeError), AtomicFiles() as files:
+        files.open_binary(target).write(b"half")
+        raise RuntimeError("stop")
+    assert target.read_bytes() == data and sorted(p.name for p in tmp_path.iterdir()) == [
+        "plot.png"]

@@ -210,7 +210,6 @@ def run_plot(args: argparse.Namespace) -> int:
     plot = plot_errors(field, magnify=args.magnify, path=path, title=title, xlabel=xlabel,
                        dpi=args.dpi)
     with AtomicFiles() as files:
-        stream = files.open(args.output, newline="", encoding="latin-1")
-        stream.write(plot.png.decode("latin-1"))
+        files.open_binary(args.output).write(plot.png)
     print(f"wrote {args.output}", file=sys.stdout)
     return 0

@@ -436,8 +436,8 @@ def plot_evaluation(evaluation: MismatchEvaluation, path: str | os.PathLike[str]
     if suffix not in ("png", "svg", "pdf"):
         raise InvalidOptionError("plot", os.fspath(path), "a file name ending .png, .svg or .pdf")
     data = _render(evaluation, suffix)
-    with AtomicFiles() as files:  # latin-1 maps bytes 0..255 one to one: the bytes as written
-        files.open(path, newline="", encoding="latin-1").write(data.decode("latin-1"))
+    with AtomicFiles() as files:
+        files.open_binary(path).write(data)
 
 
 __all__ = ["MAX_FILE_BYTES", "REQUIRED_COLUMNS", "SURFACES", "MismatchEvaluation",
