@@ -61,6 +61,7 @@ from machtool.compensation import (
     assess,
 )
 from machtool.compensation.compensability import FLAGS, Compensability
+from machtool.compensation.optimised import Predecessor, motion_directions
 from machtool.compensation.regular import CompensationResult
 from machtool.errors.errorset import ErrorSet
 from machtool.exceptions import (
@@ -319,9 +320,10 @@ class PointCompensator:
         self.machines = machines
         self.options = options
         self.strategy = options.compensation if strategy is None else strategy
-        #: The last point :meth:`run` compensated, (programmed, corrected) [m, rad]: the
-        #: predecessor of the next run's first point (no-reversal constraints).
-        self.previous: tuple[np.ndarray, np.ndarray] | None = None
+        #: The last point :meth:`run` compensated, (programmed, corrected [m, rad], the axes'
+        #: directions of motion): the predecessor of the next run's first point
+        #: (no-reversal constraints).
+        self.previous: Predecessor | None = None
         machine = machines.default
         self.rotary = machine.rotary
         self.axis_names = machine.axis_names
@@ -470,7 +472,8 @@ class PointCompensator:
             i = int(np.flatnonzero(~np.all(np.isfinite(out), axis=1))[0])
             raise CompensationError(int(lines[i]), "the compensated program value is not finite")
         if len(targets):
-            self.previous = (targets[-1].copy(), result.compensated[-1].copy())
+            self.previous = (targets[-1].copy(), result.compensated[-1].copy(),
+                             motion_directions(targets, self.previous)[-1])
         return result, out, assessment
 
 

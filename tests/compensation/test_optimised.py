@@ -15,6 +15,7 @@ from machtool.compensation import (
     assess,
     relevant_twists,
 )
+from machtool.compensation.optimised import motion_directions
 from machtool.exceptions import InvalidOptionError
 from machtool.machine import Machine
 
@@ -184,8 +185,31 @@ def test_no_reversal_carries_across_calls(hu40t_first: Machine) -> None:
     strategy = OptimisedCompensation(Relevance.of("drill"), no_reversal=True)
     whole = strategy.compensate(hu40t_first, Q)
     first = strategy.compensate(hu40t_first, Q[:13])
-    second = strategy.compensate(hu40t_first, Q[13:], previous=(Q[12], first.compensated[-1]))
+    second = strategy.compensate(hu40t_first, Q[13:], previous=(
+        Q[12], first.compensated[-1], motion_directions(Q[:13])[-1]))
     np.testing.assert_array_equal(np.vstack([first.compensated, second.compensated]),
                                   whole.compensated)
     alone = strategy.compensate(hu40t_first, Q[13:])  # no predecessor: point 13 is free
     assert not np.array_equal(alone.compensated[0], second.compensated[0])
+
+
+def test_motion_directions_carry_the_last_motion_over_held_axes() -> None:
+    Q0 = np.array([[0.0, 5.0], [1.0, 5.0], [1.0, 4.0], [1.0, 4.0], [0.5, 4.0]])
+    np.testing.assert_array_equal(motion_directions(Q0), [[0, 0], [1, 0], [1, -1], [1, -1],
+                                                          [-1, -1]])
+    carried = motion_directions(Q0[2:], (Q0[1], Q0[1], np.array([1.0, 1.0])))
+    np.testing.assert_array_equal(carried, [[1, -1], [1, -1], [-1, -1]])
+
+
+def test_no_reversal_holds_an_axis_the_program_keeps_still(hu40t_first: Machine) -> None:
+    """X moves −1 µm a point, then is held while B turns on: without the constraint the
+    correction of X grows and moves the held axis back (+X); with it, X never moves +."""
+    b = np.linspace(2.0, 6.0, 30)
+    Q = sweep(b)
+    Q[:10, 0] -= np.arange(10) * 1e-6
+    Q[10:, 0] = Q[9, 0]
+    relevance = Relevance.of("drill")
+    free = OptimisedCompensation(relevance).compensate(hu40t_first, Q)
+    assert np.diff(free.compensated[9:, 0]).max() > 1e-7  # the held X moves back
+    held = OptimisedCompensation(relevance, no_reversal=True).compensate(hu40t_first, Q)
+    assert np.diff(held.compensated[:, 0]).max() <= 1e-15

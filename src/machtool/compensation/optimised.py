@@ -17,8 +17,8 @@ iterations on the exact twist (as the regular mode, Fig. 3-3)::
 - Bounds ``|Δ_k| ≤ δ_k`` per axis, and ``no_reversal``: between consecutive points an axis
   that the program moves one way is never moved the other way by the correction
   (§5.7.4: backlash). Points are taken in order; a point's constraint uses the corrected
-  position of the point before it. An axis that the program holds still between two points
-  is not constrained there.
+  position of the point before it. An axis that the program holds still keeps the direction
+  it last moved in: the correction may move it further that way, or not at all.
 
 The problem is posed in µm and µrad (:mod:`machtool.compensation.qp`). Without an active
 bound or constraint it has a closed form (pseudo-inverse of ``[W F H J; L]``), used for every
@@ -70,6 +70,33 @@ class _Points:
                                   self.converged, self.last, self.damping, self.constrained)
 
 
+#: The point before a run of points: its programmed and corrected commands [m, rad], and
+#: the direction each axis last moved in (−1, 0, +1), as :func:`motion_directions` gives it.
+Predecessor = tuple[np.ndarray, np.ndarray, np.ndarray]
+
+
+def motion_directions(Q0: np.ndarray, previous: Predecessor | None = None) -> np.ndarray:
+    """The direction each axis moves in into each point, (N, n_axes): the sign of its programmed
+    step, or, where the program holds the axis still, the direction it last moved in (0 before
+    any motion): a correction must not move a held axis back against it either (backlash).
+
+    Args:
+        Q0: Programmed commands in program order [m, rad], (N, n_axes).
+        previous: The point before the first (its programmed command and direction), if any.
+    """
+    N, n = Q0.shape
+    seed = np.zeros(n) if previous is None else np.asarray(previous[2], dtype=float)
+    steps = np.zeros((N, n))
+    if N > 1:
+        steps[1:] = np.sign(np.diff(Q0, axis=0))
+    if previous is not None and N:
+        steps[0] = np.sign(Q0[0] - np.asarray(previous[0]))
+    index = np.where(steps != 0, np.arange(N)[:, None], -1)
+    index = np.maximum.accumulate(index, axis=0)
+    filled = np.take_along_axis(steps, np.maximum(index, 0), axis=0)
+    return np.where(index >= 0, filled, seed[None, :])
+
+
 @dataclass(frozen=True)
 class OptimisedCompensation:
     """The optimised compensation as a strategy of the program pipeline (module docstring).
@@ -109,12 +136,12 @@ class OptimisedCompensation:
 
     def compensate(self, machine: Machine, targets: np.ndarray, *,
                    dcl: DesiredCutterLocations | None = None,
-                   previous: tuple[np.ndarray, np.ndarray] | None = None
+                   previous: Predecessor | None = None
                    ) -> CompensationResult:
         """Corrected commands of ``targets`` [m, rad], (N, n_axes), in their order.
 
-        ``previous``: the programmed and the corrected command of the point before the first
-        one [m, rad] (the end of the previous chunk of a program), for ``no_reversal``.
+        ``previous``: the point before the first one (the end of the previous chunk of a
+        program), for ``no_reversal``.
 
         Raises:
             InvalidOptionError: A bound names an axis the machine lacks.
@@ -205,34 +232,33 @@ class OptimisedCompensation:
         return weights[:, :, None] * Vt, lam.max(axis=1) if k else np.zeros(N)
 
     def _limits(self, points: _Points, lower: np.ndarray, upper: np.ndarray, start: int,
-                previous: tuple[np.ndarray, np.ndarray] | None
+                previous: Predecessor | None, directions: np.ndarray
                 ) -> tuple[np.ndarray, np.ndarray]:
         """Bounds of the corrections of points ``start:`` [m, rad], with no-reversal from the
-        corrected position of each point's predecessor (``previous`` for the first point)."""
+        corrected position of each point's predecessor (``previous`` for the first point) and
+        the axes' ``directions`` of motion (:func:`motion_directions`)."""
         lo = np.broadcast_to(lower, points.Q0[start:].shape).copy()
         hi = np.broadcast_to(upper, points.Q0[start:].shape).copy()
         if not self.no_reversal:
             return lo, hi
-        Q0, Q = points.Q0, points.Q
-        if previous is not None:  # the predecessors, the one before the first included
-            Q0 = np.vstack([np.asarray(previous[0])[None], Q0])
-            Q = np.vstack([np.asarray(previous[1])[None], Q])
-        shift = 0 if previous is None else 1
-        first = max(start + shift, 1)
-        direction = np.sign(Q0[first:] - Q0[first - 1:-1])
-        allowed = Q[first - 1:-1] - Q0[first:]  # the correction that stops at the predecessor
-        k = first - start - shift
-        lo[k:] = np.where(direction > 0, np.maximum(lo[k:], allowed), lo[k:])
-        hi[k:] = np.where(direction < 0, np.minimum(hi[k:], allowed), hi[k:])
+        before = np.empty_like(lo)  # each point's predecessor, corrected
+        before[1:] = points.Q[start:-1]
+        before[0] = (points.Q[start - 1] if start else np.asarray(previous[1]) if previous
+                     is not None else np.nan)
+        allowed = before - points.Q0[start:]  # the correction that stops at the predecessor
+        d = directions[start:]
+        lo = np.where((d > 0) & np.isfinite(allowed), np.maximum(lo, allowed), lo)
+        hi = np.where((d < 0) & np.isfinite(allowed), np.minimum(hi, allowed), hi)
         return lo, hi
 
     def _constrain(self, machine: Machine, points: _Points, lower: np.ndarray,
-                   upper: np.ndarray, previous: tuple[np.ndarray, np.ndarray] | None) -> None:
+                   upper: np.ndarray, previous: Predecessor | None) -> None:
         """Re-solve, in order, the points whose closed-form answer breaks a limit."""
         start = 0
         N = len(points.Q0)
+        directions = motion_directions(points.Q0, previous)
         while start < N:
-            lo, hi = self._limits(points, lower, upper, start, previous)
+            lo, hi = self._limits(points, lower, upper, start, previous, directions)
             correction = points.Q[start:] - points.Q0[start:]
             broken = np.flatnonzero(np.any((correction < lo) | (correction > hi), axis=1))
             if broken.size == 0:

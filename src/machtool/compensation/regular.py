@@ -251,7 +251,7 @@ class RegularCompensation:
 
     def compensate(self, machine: Machine, targets: np.ndarray, *,
                    dcl: DesiredCutterLocations | None = None,
-                   previous: tuple[np.ndarray, np.ndarray] | None = None
+                   previous: tuple[np.ndarray, ...] | None = None
                    ) -> CompensationResult:
         """Corrected commands of ``targets`` [m, rad], (N, n_axes) (see :func:`compensate`);
         each point on its own (``previous`` is not needed)."""

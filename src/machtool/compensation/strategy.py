@@ -31,8 +31,9 @@ class CompensationStrategy(Protocol):
 
     def compensate(self, machine: Machine, targets: np.ndarray, *,
                    dcl: DesiredCutterLocations | None = None,
-                   previous: tuple[np.ndarray, np.ndarray] | None = None
+                   previous: tuple[np.ndarray, ...] | None = None
                    ) -> CompensationResult:
         """Corrected commands of ``targets`` [m, rad], (N, n_axes), in program order;
-        ``previous`` is the programmed and corrected command of the point before them."""
+        ``previous`` is the point before them: programmed and corrected commands, and the
+        direction each axis last moved in (:data:`machtool.compensation.optimised.Predecessor`)."""
         ...
