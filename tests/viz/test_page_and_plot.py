@@ -168,3 +168,31 @@ def test_notebook_cell(machine) -> None:
         assert f'src="{server.web_url}"' in live.notebook().data
         assert "<iframe srcdoc=" in live.notebook(live=False).data
         live.close()
+
+
+def test_view_pattern_draws_the_two_halves(tmp_path) -> None:
+    """``view --pattern 3``: pattern 3's two indexations of one workpiece point, side by side,
+    each vector the twist of its half (EZV +/−, about 2 × EX0C apart), and bad values refused."""
+    import json
+
+    from machtool.validation import PlacedPattern, thesis_pattern
+    from machtool.validation.delta_jacobian import halves_axes
+
+    page = tmp_path / "p3.html"
+    assert main([*VIEW, "--pattern", "3", "--point", "30 -95.17 121.73", "--html",
+                 str(page)]) == 0
+    summary = json.loads(re.search(r"var machtoolScene = (\{.*?\});\n",
+                                   page.read_text(encoding="utf-8")).group(1))
+    assert {"first before", "second before"} <= set(summary["layers"])
+    machine = Machine.from_file("hu40t", load_error_file(ERRORS))
+    halves = halves_axes(machine, [PlacedPattern(thesis_pattern(3), (0.030, -0.09517, 0.12173),
+                                                 machine.description.tool_length)])[0]
+    ezv = machine.twists(halves)[:, 2]
+    assert ezv[0] * ezv[1] < 0 and abs(ezv[0] - ezv[1]) == pytest.approx(204e-6, abs=6e-6)
+    for name in ("first", "second"):
+        vectors = summary["objects"][f"/meshcat/machtool/{name}/workpiece/errors/before/vectors"]
+        assert vectors["count"] == 1
+    for bad in (["--pattern", "8"], ["--pattern", "3", "--point", "1 2"],
+                ["--pattern", "3", "--gcode", str(SLOT)]):
+        assert main([*VIEW, *bad, "--html", str(tmp_path / "x.html")]) == 2
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["p3.html"]

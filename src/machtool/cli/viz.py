@@ -61,6 +61,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                              "default: --magnify)")
     parser.add_argument("--no-compensation", action="store_true",
                         help="with --gcode: no 'after compensation' layer")
+    parser.add_argument("--pattern", metavar="N",
+                        help="instead of a program or a grid: the two halves of mismatch "
+                             "pattern N of Table 4-1 (1..7) side by side, at --point")
+    parser.add_argument("--point", metavar='"X Y Z"',
+                        help="with --pattern: the meeting point in the workpiece frame [mm] "
+                             "(default: the point recovered from the thesis's tables)")
     parser.add_argument("--html", metavar="FILE",
                         help="write a self-contained static page instead of serving")
     parser.add_argument("--port", type=integer(1, 65535), metavar="PORT",
@@ -139,7 +145,9 @@ def _draw(viewer, machine: Machine, args: argparse.Namespace) -> None:
     from machtool.compensation import compensate
     from machtool.viz.field import error_field
 
-    if args.gcode:
+    if args.pattern is not None:
+        _draw_pattern(viewer, machine, args)
+    elif args.gcode:
         Q, indices = _program(machine, args)
         after = None if args.no_compensation else compensate(machine, Q[indices]).compensated
         field = viewer.draw_program(Q, indices, compensated=after)
@@ -153,6 +161,33 @@ def _draw(viewer, machine: Machine, args: argparse.Namespace) -> None:
         viewer.show(np.zeros(machine.n_axes) if pose is None else pose)
         viewer.draw_errors(error_field(machine, Q))
         viewer.set_camera((0.9, 1.3, 0.8), (0.0, 0.0, 0.1))
+
+
+def _draw_pattern(viewer, machine: Machine, args: argparse.Namespace) -> None:
+    """``--pattern``: the two halves of a mismatch test, each with its indexation, side by
+    side (:meth:`~machtool.viz.viewer.Viewer.draw_mismatch`)."""
+    from machtool.validation import THESIS_POINTS_MM, PlacedPattern, thesis_pattern
+    from machtool.validation.delta_jacobian import halves_axes
+
+    if args.gcode or args.at:
+        raise MachtoolError("--pattern shows a mismatch test: not with --gcode or --at")
+    pattern = thesis_pattern(args.pattern)
+    if args.point is None:
+        point = np.asarray(THESIS_POINTS_MM[int(args.pattern)], dtype=float)
+    else:
+        try:
+            point = np.array([float(v) for v in args.point.replace(",", " ").split()])
+        except ValueError:
+            point = np.zeros(0)
+        if point.shape != (3,) or not np.all(np.isfinite(point)):
+            raise MachtoolError(f"--point {args.point!r}: expected three finite numbers "
+                                "\"X Y Z\" [mm] in the workpiece frame")
+    length = machine.description.tool_length
+    placed = PlacedPattern(pattern, tuple(point / MM_PER_M), 0.0 if length is None else length)
+    halves = halves_axes(machine, [placed])[0]
+    gap = 2.0  # [m] between the two machines (draw_mismatch puts the second at +X)
+    viewer.draw_mismatch(halves[0:1], halves[1:2], gap=gap)
+    viewer.set_camera((0.5 * gap, -2.5 * gap, 0.8 * gap), (0.5 * gap, 0.0, 0.2))  # both
 
 
 def run_view(args: argparse.Namespace) -> int:
