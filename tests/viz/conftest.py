@@ -56,6 +56,8 @@ def browser() -> Iterator[object]:
     if reason is not None:
         if browser_required():
             pytest.fail(f"{REQUIRE_BROWSER}=1: {reason}")
+        # Issue 11's rule: where Chromium cannot be installed the browser test skips with the
+        # reason; .ci/run sets MACHTOOL_REQUIRE_BROWSER=1, so in CI it fails instead (above).
         pytest.skip(reason)
     os.environ["SE_OFFLINE"] = "true"  # never let Selenium Manager download anything
     from selenium import webdriver
