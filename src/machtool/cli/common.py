@@ -133,12 +133,17 @@ def xacro_arguments(args: argparse.Namespace) -> dict[str, str]:
     return mapping
 
 
-def load_machine(args: argparse.Namespace) -> Machine:
-    """Machine and errors from parsed arguments (see :func:`load_errors`)."""
+def load_description(args: argparse.Namespace) -> MachineDescription:
+    """The machine description of parsed arguments (machine, ``--tool-length``, xacro args)."""
     name = args.machine_option or args.machine
     tool_length = None if args.tool_length is None else args.tool_length / MM_PER_M
-    description = load_machine_description(name, tool_length=tool_length,
-                                           xacro_args=xacro_arguments(args))
+    return load_machine_description(name, tool_length=tool_length,
+                                    xacro_args=xacro_arguments(args))
+
+
+def load_machine(args: argparse.Namespace) -> Machine:
+    """Machine and errors from parsed arguments (see :func:`load_errors`)."""
+    description = load_description(args)
     return Machine(description, load_errors(args, description))
 
 

@@ -15,13 +15,12 @@ from machtool.cli.common import (
     check_program_file,
     errors_disabled,
     integer,
+    load_description,
     load_errors,
-    load_machine_description,
     number,
     program_to_si,
     read_axis_words,
     warn_outside_limits,
-    xacro_arguments,
 )
 from machtool.exceptions import MachtoolError
 from machtool.machine import Machine
@@ -120,10 +119,7 @@ def _load_checked(args: argparse.Namespace, outputs: dict[str, str | None]) -> M
     Raises:
         OutputFileError: If an output is an input (or another output), or cannot be written.
     """
-    name = args.machine_option or args.machine
-    tool_length = None if args.tool_length is None else args.tool_length / MM_PER_M
-    description = load_machine_description(name, tool_length=tool_length,
-                                           xacro_args=xacro_arguments(args))
+    description = load_description(args)
     check_outputs(_input_files(args, description), outputs)
     return Machine(description, load_errors(args, description))
 
