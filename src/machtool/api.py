@@ -29,7 +29,7 @@ from machtool.errors.io import load_error_file
 from machtool.exceptions import ErrorFileError, MachineDescriptionError
 from machtool.gcode.words import read_axis_words
 from machtool.machine import Machine, MachineDescription, load_machine_description
-from machtool.units import DEG_PER_RAD, MM_PER_M
+from machtool.units import MM_PER_M, program_to_si
 
 #: ``errors=`` value meaning "the machine file's ``default_errors``".
 DEFAULT = "default"
@@ -110,7 +110,7 @@ def axes(machine: Machine, words: str | Sequence[str]) -> np.ndarray:
     (``"X60 Y-15 Z20 B90 C0"``; omitted axes are 0), one string per point."""
     texts = [words] if isinstance(words, str) else list(words)
     given = np.array([read_axis_words(t, machine.axis_names) for t in texts])
-    return np.where(machine.rotary, given / DEG_PER_RAD, given / MM_PER_M)
+    return program_to_si(given, machine.rotary)
 
 
 def compensate(program: str | os.PathLike[str], output: str | os.PathLike[str], *,

@@ -82,7 +82,14 @@ from machtool.gcode import (
 from machtool.gcode.runs import LineRun
 from machtool.gcode.writer import FixedDigits, fixed_digits
 from machtool.machine import Machine, MachineDescription, load_machine_description
-from machtool.units import DEG_PER_RAD, MM_PER_M, UM_PER_M, URAD_PER_RAD
+from machtool.units import (
+    DEG_PER_RAD,
+    MM_PER_M,
+    UM_PER_M,
+    URAD_PER_RAD,
+    program_to_si,
+    si_to_program,
+)
 from machtool.volumetric import TWIST_NAMES
 
 #: Most points inserted along one feed move by ``--max-segment`` (for an arc, over all its
@@ -293,14 +300,6 @@ class MachineSet:
         return machine
 
 
-def _program_to_si(values: np.ndarray, rotary: np.ndarray) -> np.ndarray:
-    return np.where(rotary, values / DEG_PER_RAD, values / MM_PER_M)
-
-
-def _si_to_program(values: np.ndarray, rotary: np.ndarray) -> np.ndarray:
-    return np.where(rotary, values * DEG_PER_RAD, values * MM_PER_M)
-
-
 class PointCompensator:
     """The middle of the data flow: program points ↔ axis commands, compensation, checks.
 
@@ -336,7 +335,7 @@ class PointCompensator:
 
     def axes_of(self, machine: Machine, program: np.ndarray) -> np.ndarray:
         """Machine axis commands [m, rad] of program points [mm, deg]."""
-        si = _program_to_si(program, self.rotary)
+        si = program_to_si(program, self.rotary)
         if self.options.program_frame is ProgramFrame.AXES:
             return si
         return machine.inverse_kinematics(si[:, self.linear], si[:, self.rotary])
@@ -353,7 +352,7 @@ class PointCompensator:
             out = axes.copy()
             out[:, self.linear] = tip
             axes = out
-        return _si_to_program(axes, self.rotary)
+        return si_to_program(axes, self.rotary)
 
     def path_lengths(self, machine: Machine, start: np.ndarray, end: np.ndarray, *,
                      skip_below: float = 0.0) -> np.ndarray:
@@ -384,7 +383,7 @@ class PointCompensator:
             samples = 8
             fractions = np.linspace(0.0, 1.0, samples + 1)
             path = s[None] + fractions[:, None, None] * (e - s)[None]
-            flat = _program_to_si(path.reshape(-1, path.shape[-1]), self.rotary)
+            flat = program_to_si(path.reshape(-1, path.shape[-1]), self.rotary)
             tips = machine.desired_cutter_locations(flat).translation.T.reshape(
                 samples + 1, -1, 3)
             lengths[moving_rotary] = np.sum(np.linalg.norm(np.diff(tips, axis=0), axis=2),
@@ -1100,8 +1099,8 @@ def _write_chunk(chunk: Sequence[Block | LineRun], result: _ChunkOutput | _Overs
         detail = result.detail
         report.lines.append(motion_lines[result.point_block])
         report.inserted.append(result.inserted)
-        report.nominal.append(_si_to_program(detail.nominal, rotary))
-        report.compensated.append(_si_to_program(detail.compensated, rotary))
+        report.nominal.append(si_to_program(detail.nominal, rotary))
+        report.compensated.append(si_to_program(detail.compensated, rotary))
         report.program_nominal.append(detail.nominal_program)
         report.program_compensated.append(result.program)
         report.before.append(detail.before)

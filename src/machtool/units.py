@@ -9,6 +9,9 @@ place where the factors live.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
+
+import numpy as np
 
 from machtool.exceptions import MachtoolError
 
@@ -90,3 +93,15 @@ def angle_factor(unit: str) -> float:
         return ANGLE_UNITS[unit]
     except KeyError:
         raise UnitError(unit, "angle") from None
+
+
+def program_to_si(values: np.ndarray, rotary: Sequence[bool] | np.ndarray) -> np.ndarray:
+    """Axis values [mm, deg] → [m, rad] (``rotary`` per column)."""
+    values = np.asarray(values)
+    return np.where(rotary, values / DEG_PER_RAD, values / MM_PER_M)
+
+
+def si_to_program(values: np.ndarray, rotary: Sequence[bool] | np.ndarray) -> np.ndarray:
+    """Axis values [m, rad] → [mm, deg] (``rotary`` per column)."""
+    values = np.asarray(values)
+    return np.where(rotary, values * DEG_PER_RAD, values * MM_PER_M)

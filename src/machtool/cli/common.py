@@ -23,7 +23,13 @@ from machtool.exceptions import (
 )
 from machtool.gcode.words import read_axis_words
 from machtool.machine import Machine, MachineDescription, load_machine_description
-from machtool.units import DEG_PER_RAD, MM_PER_M, UM_PER_M, URAD_PER_RAD
+from machtool.units import (
+    DEG_PER_RAD,
+    MM_PER_M,
+    UM_PER_M,
+    URAD_PER_RAD,
+    program_to_si,
+)
 from machtool.volumetric import TWIST_NAMES
 
 logger = logging.getLogger(__name__)
@@ -213,11 +219,6 @@ def check_program_file(path: str | os.PathLike[str], option: str) -> Path:
 # Axis words
 
 
-def program_to_si(values: np.ndarray, rotary: Sequence[bool]) -> np.ndarray:
-    """Axis values [mm, deg] → [m, rad]."""
-    return np.where(rotary, np.asarray(values) / DEG_PER_RAD, np.asarray(values) / MM_PER_M)
-
-
 def parse_axis_words(text: str, axis_names: Sequence[str], rotary: Sequence[bool]
                      ) -> np.ndarray:
     """Axis values from G-code words (:func:`read_axis_words`), in [m, rad].
@@ -270,11 +271,6 @@ def twist_dict(twist: np.ndarray) -> dict[str, float]:
     scale = np.array([UM_PER_M] * 3 + [URAD_PER_RAD] * 3)
     return {name: float(v) for name, v in zip(TWIST_NAMES, np.asarray(twist) * scale,
                                               strict=True)}
-
-
-def axes_to_program_units(q: np.ndarray, rotary: Sequence[bool]) -> np.ndarray:
-    """Axis values [m, rad] → [mm, deg]."""
-    return np.where(rotary, np.asarray(q) * DEG_PER_RAD, np.asarray(q) * MM_PER_M)
 
 
 def check_finite(values: np.ndarray, what: str, where: str, errors: ErrorSet) -> None:

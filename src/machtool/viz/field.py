@@ -27,7 +27,7 @@ import pinocchio as pin
 from machtool.exceptions import InvalidOptionError
 from machtool.gcode import BlockKind, ProgramReader, ReaderOptions
 from machtool.machine import Machine
-from machtool.units import DEG_PER_RAD, MM_PER_M
+from machtool.units import MM_PER_M, program_to_si
 
 logger = logging.getLogger(__name__)
 
@@ -264,7 +264,7 @@ def read_program(machine: Machine, path: str | os.PathLike[str],
             ", ".join(f"H{h}" for h in sorted(tools)), min(tools.values()),
             "as its file gives it" if length is None else f"{length * MM_PER_M:g} mm")
     given = np.array(points, dtype=float).reshape(-1, machine.n_axes)
-    commands = np.where(machine.rotary, given / DEG_PER_RAD, given / MM_PER_M)
+    commands = program_to_si(given, machine.rotary)
     return ProgramPoints(Path(path), commands, np.array(lines, dtype=int))
 
 
