@@ -11,7 +11,9 @@ layer switches (:func:`machtool.viz.window.page_html`).
 from __future__ import annotations
 
 import asyncio
+import socket
 import threading
+import time
 from collections.abc import Callable
 from typing import Any
 
@@ -132,6 +134,13 @@ class _Bridge(ZMQWebSocketBridge):
         ])
 
 
+def _accepts(port: int) -> bool:
+    """Whether something listens on 127.0.0.1:``port``."""
+    with socket.socket() as probe:
+        probe.settimeout(0.5)
+        return probe.connect_ex((LOOPBACK, port)) == 0
+
+
 class LoopbackServer:
     """A running meshcat server on 127.0.0.1 (use as a context manager, or :meth:`close`).
 
@@ -237,10 +246,19 @@ class LoopbackServer:
                 bridge.app.http_server.stop()
             bridge.ioloop.stop()
 
+        zmq_port = int(bridge.zmq_url.rsplit(":", 1)[1])
         bridge.ioloop.add_callback(stop)
         self._thread.join(self._timeout)
         if self._thread.is_alive():
             raise ViewerServerError(f"did not stop within {self._timeout:g} s")
+        # libzmq closes a socket in its I/O thread, after close() returns: wait until the port
+        # no longer accepts, so that a caller (a test, the next server) finds it free.
+        deadline = time.monotonic() + self._timeout
+        while _accepts(zmq_port):
+            if time.monotonic() > deadline:
+                raise ViewerServerError(f"port {zmq_port} still open {self._timeout:g} s after "
+                                        "the server stopped")
+            time.sleep(0.01)
 
     def __enter__(self) -> LoopbackServer:
         return self
