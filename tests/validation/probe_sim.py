@@ -1,6 +1,8 @@
 """A probe simulated on the actual machine (shared by the validation tests): the actual tool tip
 of the half that cut each planned point, seen in the probing coordinates (first indexation),
-displaces the nominal contact point."""
+displaces the nominal contact point. A flank land's point is cut by the tool's side: the tool
+whose tip lies the flank lever beyond it along its own axis (and its radius out along the
+normal), and the actual pose of that tool moves the point of the tool that touched it."""
 
 from __future__ import annotations
 
@@ -11,7 +13,7 @@ import numpy as np
 from machtool.ephemeral import MachineSet
 from machtool.errors.errorset import ErrorSet
 from machtool.validation import PlacedPattern
-from machtool.validation.programs import PLAN_COLUMNS
+from machtool.validation.programs import PLAN_COLUMNS, SlotOptions, flank_lever
 
 
 def plan_csv(rows: Sequence[Sequence[object]]) -> str:
@@ -19,11 +21,29 @@ def plan_csv(rows: Sequence[Sequence[object]]) -> str:
     return ",".join(PLAN_COLUMNS) + "\n" + "\n".join(",".join(map(str, r)) for r in rows) + "\n"
 
 
+def _flank_shift(nominal, actual, q_probe: np.ndarray, rotary: np.ndarray,
+                 normal: np.ndarray, options: SlotOptions) -> np.ndarray:
+    """Displacement [m] in the probing coordinates of a flank point cut by the tool's side."""
+    R1, c = nominal.tool_in_workpiece(q_probe[None], actual=False)
+    n = R1[0] @ normal
+    R_h, _ = nominal.tool_in_workpiece(
+        nominal.inverse_kinematics(c[0], rotary)[None], actual=False)
+    k = R_h[0][:, 2]
+    tip = c[0] + 0.5 * options.tool_diameter * n - flank_lever(options) * k
+    q_cut = nominal.inverse_kinematics(tip, rotary)
+    R_n, p_n = nominal.tool_in_workpiece(q_cut[None], actual=False)
+    R_a, p_a = actual.tool_in_workpiece(q_cut[None])
+    offset = R_n[0].T @ (c[0] - p_n[0])  # the contact point in the tool frame
+    return R1[0].T @ (p_a[0] + R_a[0] @ offset - c[0])
+
+
 def simulate_probe(machines: MachineSet, errors: ErrorSet, plan: Sequence[Sequence[object]],
-                   placed: Mapping[str, PlacedPattern]
+                   placed: Mapping[str, PlacedPattern], options: SlotOptions | None = None
                    ) -> tuple[list[list[object]], dict[tuple[str, str], list[np.ndarray]]]:
-    """Probed rows [mm] of ``plan`` on the machine with ``errors``, and the nominal contact points
-    in W [m] of each U slot's second half by (pattern, surface)."""
+    """Probed rows [mm] of ``plan`` (designed with ``options``) on the machine with ``errors``,
+    and the nominal contact points in W [m] of each U slot's second half by (pattern,
+    surface)."""
+    options = options or SlotOptions()
     rows, centres = [], {}
     actuals: dict[float, object] = {}
     for row in plan:
@@ -35,10 +55,14 @@ def simulate_probe(machines: MachineSet, errors: ErrorSet, plan: Sequence[Sequen
         rotary = p.pattern.first if (slot == "R" or half == 1) else p.pattern.second
         q_probe = np.r_[np.array(row[3:6], float) * 1e-3, p.pattern.first]
         R1, w = nominal.tool_in_workpiece(q_probe[None], actual=False)
-        q_cut = nominal.inverse_kinematics(w[0], np.asarray(rotary))
-        _, p_nominal = nominal.tool_in_workpiece(q_cut[None], actual=False)
-        _, p_actual = actual.tool_in_workpiece(q_cut[None])
-        shift = R1[0].T @ (p_actual[0] - p_nominal[0])
+        if str(row[2]).startswith("flank"):
+            shift = _flank_shift(nominal, actual, q_probe, np.asarray(rotary),
+                                 np.array(row[6:9], float), options)
+        else:
+            q_cut = nominal.inverse_kinematics(w[0], np.asarray(rotary))
+            _, p_nominal = nominal.tool_in_workpiece(q_cut[None], actual=False)
+            _, p_actual = actual.tool_in_workpiece(q_cut[None])
+            shift = R1[0].T @ (p_actual[0] - p_nominal[0])
         if slot == "U" and half == 2:
             centres.setdefault((name, str(row[2]).split("-")[0]), []).append(w[0])
         rows.append([*row[:3], *((np.array(row[3:6], float) + shift * 1e3).tolist()), *row[6:]])

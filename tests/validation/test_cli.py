@@ -15,7 +15,7 @@ from machtool.cli.main import main
 from machtool.ephemeral import MachineSet
 from machtool.errors.errorset import ErrorSet
 from machtool.errors.io import load_error_file
-from machtool.validation import THESIS_POINTS_MM, PlacedPattern
+from machtool.validation import THESIS_POINTS_MM, PlacedPattern, thesis_pattern
 
 MACHINES = Path(__file__).resolve().parents[2] / "machines"
 SECOND = str(MACHINES / "hu40t" / "errors-second.yaml")
@@ -153,6 +153,51 @@ def test_program_evaluate_identify_round_trip(tmp_path, capsys) -> None:
                  "thesis"]) == 2
     assert "--convention 'thesis': invalid (valid: surface with --probed" in \
         capsys.readouterr().err
+
+
+#: Flank points beside the end-mill slots of patterns 1-5 at their recovered points [mm].
+FLANK_POINTS = {6: (0.0, -150.0, -80.0), 7: (0.0, 0.0, 240.0)}
+
+
+def test_program_evaluate_identify_round_trip_with_the_flank_patterns(tmp_path, capsys) -> None:
+    """mismatch-program --patterns 1-7 (flank lands for 6 and 7, a second tool) → verify → a
+    probe simulated on the actual machine → mismatch-evaluate (6, 7: EXV of the flank land) →
+    identify --patterns 1-7: pattern 7's land sees EB0Z with 2 L, so its uncertainty falls
+    below that of patterns 1-5 alone (2.09 µrad)."""
+    points = _point_options(range(1, 6)) + [
+        a for n in (6, 7) for a in ("--point", " ".join(map(str, FLANK_POINTS[n])))]
+    assert main(["mismatch-program", "--patterns", "1-7", *points, "--depth", "7",
+                 "--probe-walls", "--errors", SECOND, "-o", str(tmp_path)]) == 0
+    capsys.readouterr()
+    assert main(["verify", "hu40t", "--errors", SECOND, "--original",
+                 str(tmp_path / "mismatch-C.nc"), "--compensated",
+                 str(tmp_path / "mismatch-C.comp.nc"), "--tool-table",
+                 str(tmp_path / "tools.yaml")]) == 0
+    capsys.readouterr()
+    with open(tmp_path / "probing-plan.csv", encoding="utf-8") as stream:
+        plan = [[r[0], int(r[1]), *r[2:]] for r in list(csv.reader(stream))[1:]]
+    placed = {str(n): PlacedPattern.thesis(n) for n in range(1, 6)}
+    placed.update({str(n): PlacedPattern(thesis_pattern(n), tuple(np.array(FLANK_POINTS[n])
+                                                                  / 1e3), 0.21248)
+                   for n in (6, 7)})
+    truth = load_error_file(SECOND)
+    rows, _ = simulate_probe(MachineSet("hu40t", ErrorSet.zero()), truth, plan, placed)
+    probed = tmp_path / "probed.csv"
+    probed.write_text(plan_csv(rows), encoding="utf-8")
+    status, evaluation = _json(capsys, ["mismatch-evaluate", str(probed), "--json"])
+    flank = {r["pattern"]: r for r in evaluation["results"] if r["pattern"] in ("6", "7")}
+    assert status == 0 and sorted((p, r["component"]) for p, r in flank.items()) == [
+        ("6", "EXV"), ("7", "EXV")]
+    eb0z = truth.link_errors["EB0Z"] * 1e6
+    assert flank["7"]["uncompensated"] == pytest.approx(-2 * 212.48 * eb0z * 1e-3, abs=1.0)
+    status, identified = _json(capsys, ["identify", "--patterns", "1-7", *points, "--probed",
+                                        str(probed), "--json"])
+    assert status == 0 and identified["chi2"] < 1.0
+    values = {e["name"]: e for e in identified["errors"]}
+    for name in ("EX0C", "EA0C", "EB0C", "EB0Z"):
+        assert values[name]["value"] == pytest.approx(truth.link_errors[name] * 1e6,
+                                                      abs=2 * values[name]["uncertainty"])
+    assert values["EB0Z"]["uncertainty"] < 2.0
 
 
 def test_identify_refuses_a_fit_that_does_not_explain_the_data(tmp_path, capsys) -> None:

@@ -12,7 +12,14 @@ from probe_sim import simulate_probe
 from machtool.ephemeral import MachineSet
 from machtool.errors.errorset import ErrorSet
 from machtool.exceptions import InvalidOptionError
-from machtool.validation import Convention, PlacedPattern, ProbeFileError, mismatch_sensitivity
+from machtool.validation import (
+    Convention,
+    Pattern,
+    PlacedPattern,
+    ProbeFileError,
+    Process,
+    mismatch_sensitivity,
+)
 from machtool.validation import evaluation as evaluation_module
 from machtool.validation.evaluation import (
     evaluate_mismatches,
@@ -21,7 +28,13 @@ from machtool.validation.evaluation import (
     plot_evaluation,
     read_probed_points,
 )
-from machtool.validation.programs import PLAN_COLUMNS, SlotOptions, build_test_part
+from machtool.validation.programs import (
+    PLAN_COLUMNS,
+    SlotOptions,
+    build_test_part,
+    flank_lever,
+    measured_placement,
+)
 
 #: Table 4-4 (x) and 4-5 (z) of Givi 2015: reference, uncompensated, compensated [µm], improvement
 TABLE_4_4 = {1: (1, 175, 32, 82), 2: (1, 50, 6, 88), 3: (1, 185, 37, 80), 4: (1, 44, 13, 70),
@@ -32,7 +45,7 @@ TABLE_4_5 = {1: (1, 210, 3, 99), 2: (2, 152, 3, 98), 3: (1, 107, 3, 97), 4: (3, 
 
 @pytest.fixture(scope="module")
 def part():
-    """Patterns 1-5 (the generator refuses the flank patterns 6, 7), 7 mm deep with wall points."""
+    """Patterns 1-5 (end-mill slots), 7 mm deep with wall points."""
     machines = MachineSet("hu40t", ErrorSet.zero())
     return machines, build_test_part(machines, [PlacedPattern.thesis(n) for n in range(1, 6)],
                                      SlotOptions(depth=0.007, probe_walls=True))
@@ -109,6 +122,48 @@ def test_probe_simulated_on_the_actual_machine_measures_the_predicted_mismatch(p
             assert r.uncompensated == pytest.approx(delta.predict(errors)[index], rel=1e-3,
                                                     abs=3e-9)  # second order: error²·lever
             assert abs(r.reference) > 1e-9  # the first indexation's error changes along the slot
+
+
+@pytest.mark.parametrize("width", [0.010, 0.024])
+def test_probe_simulated_on_flank_lands_measures_the_predicted_step(width) -> None:
+    """Patterns 6 and 7 and a user flank pattern whose halves share the indexation: the flank land
+    is cut by the tool's side, a flank lever up the axis from the tip. The simulated probe (the
+    actual pose of the tool that touched each point) measures the SURFACE ΔJ·Ep along î of the
+    tool point at the lever (``measured_placement``), at the second half's mean probed line
+    lifted onto the tool axis."""
+    machines = MachineSet("hu40t", ErrorSet.zero())
+    options = SlotOptions(flank_width=width)
+    own = Pattern.from_degrees("u", (-90, 45), (-90, 45), process=Process.FLANK,
+                               measured=("EXV",))
+    placed = {"6": PlacedPattern.thesis(6), "7": PlacedPattern.thesis(7),
+              "u": PlacedPattern(own, (0.06, 0.09, 0.03), 0.15)}
+    test_part = build_test_part(machines, list(placed.values()), options)
+    patterns = {p.pattern.name: p.pattern for p in placed.values()}
+    names = ("EA0B", "EC0B", "EX0C", "EA0C", "EB0C", "EB0Z", "EA0Y", "EC0Y")
+    rng = np.random.default_rng(5)
+    for _ in range(3):
+        errors = ErrorSet.random(names, rng, 30e-6, 30e-6)
+        rows, centres = simulate_probe(machines, errors, test_part.plan, placed, options)
+        evaluation = evaluate_mismatches(parse_probed_points(_csv(rows)), patterns)
+        assert sorted((r.pattern, r.component) for r in evaluation.results) == [
+            ("6", "EXV"), ("7", "EXV"), ("u", "EXV")]
+        for r in evaluation.results:
+            p = placed[r.pattern]
+            machine = machines.get(p.tool_length * 1e3)
+            R = machine.tool_in_workpiece(machine.inverse_kinematics(
+                np.asarray(p.point), np.asarray(p.pattern.first))[None], actual=False)[0][0]
+            line = np.mean(centres[(r.pattern, "flank")], axis=0)
+            here = PlacedPattern(p.pattern, tuple(line - 0.5 * options.tool_diameter * R[:, 0]),
+                                 p.tool_length)  # n = −î: the tool axis is r out of the land
+            delta = mismatch_sensitivity(machines, measured_placement(here, options), names,
+                                         convention=Convention.SURFACE)
+            assert delta.placed.lever == pytest.approx(flank_lever(options))
+            assert r.uncompensated == pytest.approx(delta.predict(errors)[0], rel=1e-3,
+                                                    abs=3e-9), r
+            if r.pattern == "u":  # one indexation: U is cut as R is, and ΔJ is 0
+                assert abs(r.uncompensated) < 1e-15 and abs(r.reference) > 1e-8
+            else:
+                assert abs(r.uncompensated) > 1e-7, r  # patterns 6, 7 see these errors
 
 
 def test_plot_files(tmp_path, part) -> None:

@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from machtool.cli.compensate import load_tool_table
 from machtool.cli.main import main
 from machtool.ephemeral import EphemeralOptions, MachineSet
 from machtool.errors.errorset import ErrorSet
@@ -28,6 +29,8 @@ from machtool.validation.programs import (
     SlotOptions,
     _number,
     build_test_part,
+    flank_lever,
+    measured_placement,
     write_test_part,
 )
 from machtool.verify import verify_program
@@ -40,7 +43,7 @@ def machines() -> MachineSet:
     return MachineSet("hu40t", load_error_file(MACHINES / "hu40t" / "errors-second.yaml"))
 
 
-#: Patterns 1-5 (end-mill slots; flank patterns are not generated) at the recovered points.
+#: Patterns 1-5 (end-mill slots) at the recovered points.
 END_MILL = tuple(range(1, 6))
 
 
@@ -181,12 +184,154 @@ def test_wall_probing_needs_a_slot_deeper_than_the_stylus() -> None:
     assert SlotOptions(depth=0.006, probe_walls=True).probe_walls
 
 
-def test_flank_patterns_are_refused(machines) -> None:
-    """Patterns 6, 7: the halves' tool axes are opposite; approaching both along the first's
-    axis drove the second half's tool through the part (G0 5.8 mm below the surface)."""
-    for n in (6, 7):
-        with pytest.raises(PatternDefinitionError, match="flank"):
-            build_test_part(machines, [PlacedPattern.thesis(n)])
+#: The flank patterns (Table 4-1: 6, 7) at the points recovered from Table 4-3, 212.48 mm tool.
+FLANK = (6, 7)
+
+
+@pytest.fixture(scope="module")
+def flank_part(machines):
+    return build_test_part(machines, [PlacedPattern.thesis(n) for n in FLANK])
+
+
+def _flank_geometry(machines: MachineSet, placed: PlacedPattern
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """î, ĵ of the first half's tool frame in W, and both halves' tool axes k̂ in W."""
+    machine = machines.get(placed.tool_length * 1e3)
+    R = machine.tool_in_workpiece(machine.inverse_kinematics(
+        np.tile(placed.point, (2, 1)), np.array([placed.pattern.first, placed.pattern.second])),
+        actual=False)[0]
+    return R[0][:, 0], R[0][:, 1], R[0][:, 2], R[1][:, 2]
+
+
+def _flank_centres(placed: PlacedPattern, j: np.ndarray, options: SlotOptions) -> dict:
+    step = options.length + options.spacing
+    return {slot: np.asarray(placed.point) + offset * step * j for slot, offset in
+            (("R", -1), ("U", 0), ("C", 1))}
+
+
+def test_flank_halves_cut_the_land_with_the_tool_side_in_climb_milling(machines,
+                                                                      flank_part) -> None:
+    """Re-simulated tool tips of patterns 6 and 7: each half's tip runs ``flank_lever`` beyond
+    the land's centre line along its own axis, with the axis r out of the flank surface (n̂ =
+    −î), a radial plunge and retract along n̂, a 15 mm cut on its own side of the meeting point
+    in the climb direction n̂ × k̂ (M3); U and C halves towards the meeting point, R's second
+    half from it; R both halves at the first indexation."""
+    options = SlotOptions()
+    lever = flank_lever(options)
+    assert lever == pytest.approx(0.006)
+    tips = _tool_tips(machines, flank_part.reference_and_uncompensated
+                      + flank_part.compensated_source)  # (the nominal tip does not depend on L)
+    for n in FLANK:
+        placed = PlacedPattern.thesis(n)
+        i, j, k1, k2 = _flank_geometry(machines, placed)
+        assert abs(k1 @ k2 + 1) < 1e-9  # opposite tool axes
+        normal = -i
+        for slot, centre in _flank_centres(placed, j, options).items():
+            for half in (1, 2):
+                k = k1 if half == 1 or slot == "R" else k2
+                rotary = placed.pattern.first if half == 1 or slot == "R" \
+                    else placed.pattern.second
+                cut = [t for t in tips if t[0] == f"(PATTERN {n} SLOT {slot} HALF {half}: "
+                       "APPROACH)"]
+                assert len(cut) == 3, (n, slot, half)  # plunge, cut, retract
+                for _, q, tip in cut:
+                    np.testing.assert_allclose(q[3:], rotary, atol=1e-7)
+                    assert (tip - centre) @ k == pytest.approx(-lever, abs=1e-7)
+                plunge, end, retract = (t[2] for t in cut)
+                assert (plunge - centre) @ normal == pytest.approx(0.0, abs=1e-7)
+                assert (end - centre) @ normal == pytest.approx(0.0, abs=1e-7)
+                assert (retract - end) @ normal == pytest.approx(0.006, abs=1e-7)
+                motion = end - plunge
+                np.testing.assert_allclose(motion, 0.015 * np.cross(normal, k), atol=1e-7)
+                side = ((plunge + end) / 2 - centre) @ j
+                assert side == pytest.approx(-0.0075 if half == 1 else 0.0075, abs=1e-7)
+                towards = np.linalg.norm(end - lever * -k - centre) < 1e-7
+                assert towards == (slot != "R" or half == 1), (n, slot, half)
+
+
+def test_flank_rapids_end_clear_of_the_land(machines, flank_part) -> None:
+    """Every G0 of a flank half that is not the lift to the safe height ends beyond the land
+    along that half's tool axis (the indexation and the move over at the safe height) or at
+    least the clearance above the stock (flank_depth out of the surface) along n̂."""
+    options = SlotOptions()
+    names = {str(n): PlacedPattern.thesis(n) for n in FLANK}
+    state = {"X": 0.0, "Y": 0.0, "Z": 0.0, "B": 0.0, "C": 0.0}
+    comment, blocks = "", []
+    for line in (flank_part.reference_and_uncompensated + flank_part.compensated_source
+                 ).splitlines():
+        if line.startswith("(PATTERN"):
+            comment = line
+        if not line.startswith("G0"):
+            continue
+        words = line.split()[1:]
+        for word in words:
+            state[word[0]] = float(word[1:])
+        if [w[0] for w in words] != ["Z"]:
+            blocks.append((comment, np.array([state["X"] / 1e3, state["Y"] / 1e3,
+                                              state["Z"] / 1e3, np.radians(state["B"]),
+                                              np.radians(state["C"])])))
+    assert len(blocks) == 2 * 3 * 2 * 3  # patterns × slots × halves × (index, over, approach)
+    R, p = machines.get(212.48).tool_in_workpiece(np.array([q for _, q in blocks]),
+                                                  actual=False)
+    for (comment, _), tip, Rk in zip(blocks, p, R, strict=True):
+        placed = names[comment.split()[1]]
+        i, j, _, _ = _flank_geometry(machines, placed)
+        centre = _flank_centres(placed, j, options)[comment.split()[3]]
+        beyond = (tip - centre) @ Rk[:, 2] >= options.flank_width / 2 + options.clearance
+        above = (tip - centre) @ -i >= options.flank_depth + options.clearance - 1e-6
+        assert beyond or above, comment
+
+
+def test_flank_probing_plan_lies_on_the_land_centre_line(machines, flank_part) -> None:
+    options = SlotOptions()
+    rows = _plan_rows(flank_part.plan)
+    assert len(rows) == 2 * 3 * 2 * 2  # patterns × slots × halves × 2 points
+    nominal = machines.get(212.48)
+    for row in rows:
+        placed = PlacedPattern.thesis(int(row[0][:-1]))
+        i, j, k, _ = _flank_geometry(machines, placed)
+        centre = _flank_centres(placed, j, options)[row[0][-1]]
+        q = np.array([float(v) / 1e3 for v in row[3:6]] + [np.radians(float(row[9])),
+                                                             np.radians(float(row[10]))])
+        R, p = nominal.tool_in_workpiece(q[None], actual=False)
+        offset = p[0] - centre
+        assert row[2].startswith("flank-")
+        assert offset @ -i == pytest.approx(-0.0047625, abs=1e-9)  # on the surface, r below
+        assert offset @ k == pytest.approx(0.0, abs=1e-9)  # on the land's centre line
+        along = offset @ j
+        assert abs(along) >= 0.008 - 1e-9 and (along < 0) == (row[1] == "1")
+        np.testing.assert_allclose(R[0] @ np.array(row[6:9], float), -i, atol=1e-9)
+
+
+def test_flank_compensated_slots_pass_verify(tmp_path, machines) -> None:
+    """Patterns 1-7 in one part (two tools: H1 137.9 mm, H2 212.48 mm); C compensated by the
+    pipeline and verified."""
+    points = {7: (0.0, 0.0, 0.24)}
+    placed = [PlacedPattern(thesis_pattern(n), points.get(n, PlacedPattern.thesis(n).point),
+                            PlacedPattern.thesis(n).tool_length) for n in (3, 5, 6, 7)]
+    files = write_test_part(machines, placed, tmp_path)
+    table = load_tool_table(str(files.tool_table))
+    assert table == {1: pytest.approx(137.9), 2: pytest.approx(212.48)}
+    result = verify_program(machines, files.compensated_source, files.compensated,
+                            EphemeralOptions(tool_table=table))
+    assert not result.out_of_tolerance(None, None).size
+    assert not result.nothing_compensated
+    text = files.reference_and_uncompensated.read_text()
+    assert "(PATTERN 6 SLOT U HALF 2: APPROACH)" in text and "T2 M6" in text
+    assert _blocks(text) and _blocks(files.compensated.read_text())
+
+
+def test_flank_options_are_checked(machines) -> None:
+    with pytest.raises(InvalidOptionError, match="flank_width"):
+        SlotOptions(flank_width=0.005)  # not wider than the 6 mm stylus
+    with pytest.raises(InvalidOptionError, match="flank_depth"):
+        SlotOptions(flank_depth=0.005)  # deeper than the tool radius
+    with pytest.raises(InvalidOptionError, match="flank_margin"):
+        SlotOptions(flank_margin=float("nan"))
+    with pytest.raises(PatternDefinitionError, match="lever"):
+        PlacedPattern(thesis_pattern(6), (0.0, -0.1, 0.0), 0.2, lever=-0.001)
+    assert measured_placement(PlacedPattern.thesis(3)).lever == 0.0
+    assert measured_placement(PlacedPattern.thesis(7)).lever == pytest.approx(0.006)
 
 
 def _g0_blocks(machines: MachineSet, text: str):

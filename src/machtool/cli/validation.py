@@ -71,6 +71,7 @@ from machtool.validation.programs import (
     MAX_SPINDLE,
     WORK_OFFSETS,
     SlotOptions,
+    measured_placement,
     write_test_part,
 )
 from machtool.volumetric import TWIST_NAMES
@@ -110,6 +111,13 @@ def _add_pattern_arguments(parser: argparse.ArgumentParser, default: str | None,
              "each pattern; required with --user-pattern)")
     parser.add_argument("--point", metavar="'X Y Z'", action="append", required=cut,
                         help=where)
+
+
+def _add_flank_width(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--flank-width", type=number("a finite length > 0 [mm]", above=0.0),
+                        default=10.0, metavar="MM",
+                        help="width of a flank pattern's land along the tool axis [mm] "
+                             "(default 10; each tip passes its edge by 1 mm)")
 
 
 def _add_model_arguments(parser: argparse.ArgumentParser, default: Convention) -> None:
@@ -167,11 +175,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
     helper = "G-code of the mismatch test part (R, U and compensated C slots) and its probing plan"
     parser = subparsers.add_parser(
-        "mismatch-program", help=helper, description=helper + ". End-mill patterns only (1-5 "
-        "or an end-mill user pattern; flank cuts are not generated); --point is required, once "
-        "per pattern, where the part has its slots.")
+        "mismatch-program", help=helper, description=helper + ". End-mill slots (patterns 1-5) "
+        "and flank lands (6, 7: the tool's side on a land --flank-width wide along the tool "
+        "axis, reached from both ends); --point is required, once per pattern, where the part "
+        "has its slots (for a flank pattern: on the tool axis, the tool radius above the cut "
+        "surface).")
     add_machine_arguments(parser)
-    _add_pattern_arguments(parser, "1-5", cut=True)
+    _add_pattern_arguments(parser, "1-7", cut=True)
     parser.add_argument("-o", "--output", required=True, metavar="DIR",
                         help="existing folder for mismatch-RU.nc, mismatch-C.nc, "
                              "mismatch-C.comp.nc, probing-plan.csv and tools.yaml")
@@ -199,6 +209,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--probe-walls", action="store_true",
                         help="also probe the side walls (EXV); needs --depth >= 2 × the stylus "
                              "radius (6 mm)")
+    parser.add_argument("--flank-depth", type=mm, default=1.0, metavar="MM",
+                        help="radial depth of cut of the flank patterns [mm] (default 1, §4.5)")
+    _add_flank_width(parser)
     parser.set_defaults(run=run_mismatch_program)
 
     helper = "mismatches of probed slots (Eq. 4-8) and compensation effectiveness (Tables 4-4/4-5)"
@@ -250,7 +263,10 @@ def _register_identification(subparsers: argparse._SubParsersAction) -> None:
     source.add_argument("--mismatches", metavar="CSV",
                         help="measured mismatches: pattern,component,mismatch (µm, µrad)")
     source.add_argument("--probed", metavar="CSV",
-                        help="probed points (as mismatch-evaluate): Eq. 4-8 of the U slots")
+                        help="probed points (as mismatch-evaluate): Eq. 4-8 of the U slots "
+                             "(a flank land's step is that of the tool's side, --flank-width "
+                             "as for mismatch-program)")
+    _add_flank_width(parser)
     parser.add_argument("--sigma", type=number("a finite uncertainty > 0 [µm]", above=0.0),
                         default=1.0, metavar="UM",
                         help="standard uncertainty of one measured mismatch [µm] (default 1)")
@@ -460,7 +476,8 @@ def run_mismatch_program(args: argparse.Namespace) -> int:
         length=args.slot_length / MM_PER_M, depth=args.depth / MM_PER_M,
         spacing=args.spacing / MM_PER_M, feed=args.feed, spindle=args.spindle,
         work_offset=args.work_offset, probe_walls=args.probe_walls,
-        part_radius=None if args.part_radius is None else args.part_radius / MM_PER_M)
+        part_radius=None if args.part_radius is None else args.part_radius / MM_PER_M,
+        flank_depth=args.flank_depth / MM_PER_M, flank_width=args.flank_width / MM_PER_M)
     inputs = {"the machine file": description.file,
               "--errors": None if args.errors is None or errors_disabled(args.errors)
               else args.errors,
@@ -638,6 +655,8 @@ def run_identify(args: argparse.Namespace) -> int:
     else:
         measured = evaluate_mismatches(read_probed_points(args.probed), _patterns(args),
                                        source=args.probed).measured("U")
+        options = SlotOptions(flank_width=args.flank_width / MM_PER_M)
+        placed = [measured_placement(p, options) for p in placed]
     convention = Convention(args.convention)
     walls = sorted(p for p, c in measured if c != "EZV")
     if args.probed and convention is Convention.THESIS and walls:

@@ -19,6 +19,12 @@ frame before subtracting (``J_E1 − Ad(R12) J_E2``, ``R12`` the second DCL's or
 first): that is the step a probe measures between the two surfaces at one indexation (Eq. 4-8).
 The EZV rows of both conventions agree for patterns 1–5 (same tool axis).
 
+A flank surface is cut by the tool's side, not its tip: with :attr:`PlacedPattern.lever` ``s``
+the measured point is ``s`` up each half's tool axis from its tip, and the tips lie ``s`` beyond
+the pattern's point (``w − s k̂``). Each half's sensitivities are those of that tool point,
+``τ(s) = M(s) τ`` with ``M(s) = [[I, −s [ẑ]×], [0, I]]`` in its own tool frame (the
+translation of a point of the tool moved by the tool's rotation, to first order).
+
 Units: SI throughout (points [m], Jacobians [m/m], [m/rad], [rad/m], [rad/rad]);
 :func:`to_thesis_units` gives the thesis's mm/mm and mm/rad.
 """
@@ -112,11 +118,21 @@ class MismatchSensitivity:
         return to_thesis_units(self.delta, self.names)
 
 
+def lever_matrix(lever: float) -> np.ndarray:
+    """``M(s)`` (module docstring), (6, 6): a twist at the tool tip → the twist of the tool's
+    point ``lever`` [m] up its axis (``δp + δθ × s ẑ``)."""
+    M = np.eye(6)
+    M[0, 4] = lever
+    M[1, 3] = -lever
+    return M
+
+
 def exact_mismatch(actual: Machine, delta: MismatchSensitivity) -> np.ndarray:
     """The mismatch of the actual machine without linearisation [m, rad], (6,): ``H (τ1 − τ2)``
     (THESIS) or ``H (τ1 − diag(R12, R12) τ2)`` (SURFACE), τ the exact twists (Eq. 3-11) of the
-    two halves' commands; ``ΔJ Ep`` (Eq. 4-7) is its first order."""
-    t = actual.twists(delta.axes)
+    two halves' commands (of the tool point :attr:`PlacedPattern.lever` up the axis, the
+    lever applied to first order in the angles); ``ΔJ Ep`` (Eq. 4-7) is its first order."""
+    t = actual.twists(delta.axes) @ lever_matrix(delta.placed.lever).T
     turn = np.kron(np.eye(2), delta.turn) if delta.convention is Convention.SURFACE else np.eye(6)
     return delta.placed.pattern.projection() @ (t[0] - turn @ t[1])
 
@@ -259,6 +275,10 @@ def halves_axes(machine: Machine, placed: Sequence[PlacedPattern], separation: f
         W[0::2] -= 0.5 * separation * j
         W[1::2] += 0.5 * separation * j
         Q = inverse_kinematics(machine, W, rotary)
+    levers = np.repeat([p.lever for p in placed], 2)
+    if np.any(levers):  # the tips lie the lever beyond the point, along each half's own axis
+        k = machine.desired_cutter_locations(Q).rotation[:, 2, :].T
+        Q = inverse_kinematics(machine, W - levers[:, None] * k, rotary)
     lower = np.array([a.lower for a in machine.axes]) - 1e-12
     upper = np.array([a.upper for a in machine.axes]) + 1e-12
     outside = np.flatnonzero(np.any(~np.isfinite(Q) | (Q < lower) | (Q > upper), axis=1))
@@ -348,6 +368,9 @@ def _assemble(placed: PlacedPattern, names: tuple[str, ...], convention: Convent
               ) -> MismatchSensitivity:
     """``ΔJ`` of one pattern; ``turn`` = ``R_D1ᵀ R_D2``, the second DCL in the first."""
     check_tool_axes(placed, turn)
+    if placed.lever:
+        M = lever_matrix(placed.lever)
+        J1, J2 = M @ J1, M @ J2
     second = J2
     if convention is Convention.SURFACE:
         second = np.vstack((turn @ J2[:3], turn @ J2[3:]))
@@ -367,5 +390,5 @@ def mismatch_sensitivity(machines: Machine | MachineSet, placed: PlacedPattern,
 __all__ = ["MAX_TOOL_LENGTH", "THESIS_ROTARY_AXES", "Convention", "MismatchSensitivity",
            "check_limits", "check_rotary_axes", "check_tool_axes", "check_tool_length",
            "error_vector", "exact_mismatch", "half_axes", "halves_axes", "ignored_errors",
-           "inverse_kinematics", "machine_for", "mismatch_sensitivities", "mismatch_sensitivity",
-           "name_is_length", "prediction_names", "to_thesis_units"]
+           "inverse_kinematics", "lever_matrix", "machine_for", "mismatch_sensitivities",
+           "mismatch_sensitivity", "name_is_length", "prediction_names", "to_thesis_units"]

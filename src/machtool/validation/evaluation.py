@@ -7,21 +7,24 @@ ignored; the probing plan of :mod:`machtool.validation.programs` has them first)
 - ``slot``: pattern name and slot letter, ``3R``, ``3U``, ``3C`` (reference, uncompensated,
   compensated, Fig. 4-4);
 - ``half``: 1 or 2;
-- ``point``: ``bottom-N`` or ``wall-N`` (the surface probed, Fig. 4-9);
+- ``point``: ``bottom-N``, ``wall-N`` or ``flank-N`` (the surface probed, Fig. 4-9; ``flank``:
+  the land of a flank pattern, :mod:`machtool.validation.programs`);
 - ``x, y, z``: the probed point [mm], machine coordinates at the pattern's probing indexation
   (the first half's), so that the tool frame's axes are the machine's.
 
 For each slot and surface the mismatch is the mean of the first half's points minus the mean
 of the second half's, along the feature frame's axis of that surface (``k`` for the bottom:
-EZV, ``i`` for the side wall: EXV, :meth:`Pattern.feature_rotation`); Eq. 4-8 subtracts the
-reference slot's from it:
+EZV, ``i`` for the side wall and for a flank pattern's land: EXV,
+:meth:`Pattern.feature_rotation`); Eq. 4-8 subtracts the reference slot's from it:
 
     ``E = ((P1 + P2)/2 − (P3 + P4)/2)_slot − ((P1 + P2)/2 − (P3 + P4)/2)_R``.
 
 With the reference subtracted, Eq. 4-8 is, to first order, the step ``ΔJ Ep`` of
 :data:`~machtool.validation.Convention.SURFACE` at the second half's mean probed point: the
 reference slot, cut with the first indexation only, carries the change of that indexation's
-error along the slot between the two halves' points, which cancels.
+error along the slot between the two halves' points, which cancels. A flank land is cut by the
+tool's side, so its step is that of a tool shorter by the probed line's distance from the tip
+(:func:`machtool.validation.programs.measured_placement`).
 
 The effectiveness of the compensation is ``100 (1 − |E_C| / |E_U|)`` [%] (Table 4-4's
 "approximate accuracy improvement").
@@ -48,12 +51,13 @@ from machtool.validation.patterns import THESIS_PATTERNS, Pattern
 from machtool.volumetric import TWIST_NAMES
 
 #: Surface → (twist component, row of the feature rotation).
-SURFACES: Mapping[str, tuple[str, int]] = {"bottom": ("EZV", 2), "wall": ("EXV", 0)}
+SURFACES: Mapping[str, tuple[str, int]] = {"bottom": ("EZV", 2), "wall": ("EXV", 0),
+                                           "flank": ("EXV", 0)}
 REQUIRED_COLUMNS = ("slot", "half", "point", "x", "y", "z")
 #: Largest probed-points or mismatches file read [bytes].
 MAX_FILE_BYTES = 16 * 1024 * 1024
 _SLOT = re.compile(r"^(?P<pattern>.+?)(?P<slot>[RUC])$")
-_POINT = re.compile(r"^(?P<surface>bottom|wall)-(?P<n>\d+)$")
+_POINT = re.compile(r"^(?P<surface>bottom|wall|flank)-(?P<n>\d+)$")
 
 
 @dataclass(frozen=True)
@@ -64,7 +68,7 @@ class ProbedPoint:
         pattern: Pattern name (``"3"``).
         slot: ``"R"``, ``"U"`` or ``"C"``.
         half: 1 or 2.
-        surface: ``"bottom"`` or ``"wall"``.
+        surface: ``"bottom"``, ``"wall"`` or ``"flank"``.
         label: The point's label as written (``"bottom-1"``).
         position: Probed point [m], (3,), machine coordinates at the probing indexation.
         line: Line of the file.
@@ -86,7 +90,7 @@ class SlotMismatch:
     Attributes:
         pattern: Pattern name.
         slot: ``"R"``, ``"U"`` or ``"C"``.
-        component: ``"EZV"`` (bottom) or ``"EXV"`` (side wall).
+        component: ``"EZV"`` (bottom) or ``"EXV"`` (side wall, flank land).
         value: Mean of half 1 minus mean of half 2 along the surface's axis [m].
         points: Points used (both halves).
     """
@@ -166,7 +170,8 @@ def _parse_row(row: Mapping[str, str], file: str, line: int) -> ProbedPoint:
     label = _cell(row, "point", file, line)
     point = _POINT.match(label)
     if point is None:
-        raise ProbeFileError(file, line, f"point {label!r}", "bottom-N or wall-N, e.g. bottom-1")
+        raise ProbeFileError(file, line, f"point {label!r}",
+                             "bottom-N, wall-N or flank-N, e.g. bottom-1")
     position = []
     for column in "xyz":
         text = _cell(row, column, file, line)
@@ -328,7 +333,7 @@ def format_evaluation(evaluation: MismatchEvaluation) -> str:
         return "-" if value is None else f"{value:.{digits}f}"
 
     lines = []
-    for component, title in (("EXV", "Table 4-4: mismatch depth in x (side wall)"),
+    for component, title in (("EXV", "Table 4-4: mismatch depth in x (side wall, flank land)"),
                              ("EZV", "Table 4-5: mismatch depth in z (bottom)")):
         rows = evaluation.component(component)
         if not rows:

@@ -172,11 +172,16 @@ class PlacedPattern:
         pattern: The pattern.
         point: Meeting point of the two halves in the workpiece frame W [m], (3,).
         tool_length: Tool length [m].
+        lever: Distance [m] up the tool axis from each half's tip to the point of the tool
+            that cuts the measured surface at ``point``; the tips lie that far beyond it. 0 (the
+            tip, as Tables 4-2/4-3) for slot bottoms; a flank land's side cut is probed
+            :func:`machtool.validation.programs.flank_lever` up the axis.
     """
 
     pattern: Pattern
     point: tuple[float, float, float]
     tool_length: float
+    lever: float = 0.0
 
     def __post_init__(self) -> None:
         point = tuple(float(v) for v in np.asarray(self.point, dtype=float).ravel())
@@ -187,8 +192,13 @@ class PlacedPattern:
         if not np.isfinite(length) or length <= 0:
             raise PatternDefinitionError(self.pattern.name, f"tool length {self.tool_length}",
                                          "a finite length > 0 [m]")
+        lever = float(self.lever)
+        if not np.isfinite(lever) or not 0.0 <= lever < length:
+            raise PatternDefinitionError(self.pattern.name, f"lever {self.lever}",
+                                         "a finite length >= 0 and below the tool length [m]")
         object.__setattr__(self, "point", point)
         object.__setattr__(self, "tool_length", length)
+        object.__setattr__(self, "lever", lever)
 
     @classmethod
     def thesis(cls, number: int) -> PlacedPattern:

@@ -23,10 +23,35 @@ millimetres of linear motion, §4.7): the plan lists the machine X Y Z [mm] of t
 points at that indexation, and the probed-points file gives the measured ones in the same
 coordinates (the mismatch of Eq. 4-8 is a difference of them along the surface's normal).
 
-Only end-mill slots are generated (:attr:`Process.END_MILL_SLOT`, patterns 1-5): the halves of a
-flank pattern (6, 7) have opposite tool axes, and cutting with the tool's side on a wall from both
-sides of the part is not modelled, so :func:`build_test_part` refuses them. Each half approaches,
-plunges and retracts along its own tool axis.
+Flank patterns (:attr:`Process.FLANK`, Table 4-1 patterns 6 and 7: "one-step flank milling ...
+with the machine Y-axis motion", §4.5) cut a flank surface with the tool's side. The thesis's
+figures of these cuts (Fig. 4-5) are not in its text, so this is machtool's design, chosen so
+that the halves are cut under the same conditions and the probe measures a step of one surface:
+
+- The flank surface is the plane through ``w − r n̂`` with outward normal ``n̂ = −î`` (for the
+  thesis's indexations B−90/C0 the workpiece's +z: the top of a land); ``w`` is on the tool
+  axis. The land is a strip of stock ``flank_width`` wide along the tool axis ``k̂`` (free at both
+  ends: the halves' tools come from opposite ends) and ``flank_depth`` (1 mm, §4.5) high.
+- Both halves' tools span the whole land: each tip lies :func:`flank_lever` (half the width plus
+  ``flank_margin``) beyond the land's centre line, on the far side from its spindle. The halves
+  meet along ``ĵ`` at ``w``, as the halves of a slot do; the probed points lie on the land's
+  centre line, ``flank_lever`` above each tool's tip.
+- Each half is cut in climb milling for M3 (the tool on the left of the material, as with G41):
+  feed ``n̂ × k̂``. The U and C halves (opposite tool axes) are then both cut towards the meeting
+  point, in opposite feed directions (§4.8); the R slot's halves (one indexation, one tool axis)
+  are cut in the same direction, the second from the meeting point outwards, so that R compares
+  two cuts of the same kind too.
+- A half starts above its first end, ``flank_depth`` + clearance out of the surface along
+  ``n̂``, enters the land with a radial feed plunge along ``−n̂``, cuts along ``ĵ`` and retracts
+  along ``n̂``. The three slots lie one after the other along ``ĵ``, ``length + spacing`` apart.
+- What the probe measures is the step along ``î`` (EXV of the first half's tool frame, SURFACE
+  convention) of the tool's *side* at the probed line, not of its tip: to first order that is
+  the tip's step for a tool :func:`flank_lever` shorter (:func:`measured_placement`). Table 4-3's
+  rows for patterns 6 and 7 are the thesis convention's EZV (along the tool axis), which for
+  opposite tool axes is the sum of the halves' displacements and is not a step any probe sees.
+
+Each half approaches, plunges and retracts along its own tool axis (end-mill slots) or along the
+flank surface's normal (flank patterns).
 
 The programs select a work offset (G54 by default) and start the spindle (``S… M3``, 5000 rpm as
 §4.5) after every tool change, and stop it (``M5``) before the end.
@@ -43,6 +68,7 @@ Units: lengths [m] in the core, written in mm and degrees (G21).
 
 from __future__ import annotations
 
+import dataclasses
 import io
 import logging
 import os
@@ -104,6 +130,10 @@ class SlotOptions:
         work_offset: Work offset selected at the start (G54..G59).
         part_radius: Radius [m] of a sphere about the W origin holding the blank and its
             fixture; the safe height is above it (and above the slots). None: the slots only.
+        flank_depth: Radial depth of cut of a flank pattern [m] (§4.5: 1 mm).
+        flank_width: Width of a flank pattern's land along the tool axis [m]; the tool's flutes
+            must cover it plus ``flank_margin``.
+        flank_margin: How far each flank tool's tip passes the land's edge [m].
     """
 
     length: float = 0.030
@@ -120,10 +150,14 @@ class SlotOptions:
     spindle: float = 5000.0
     work_offset: str = "G54"
     part_radius: float | None = None
+    flank_depth: float = 0.001
+    flank_width: float = 0.010
+    flank_margin: float = 0.001
 
     def __post_init__(self) -> None:
         for name in ("length", "depth", "spacing", "tool_diameter", "clearance", "safe_height",
-                     "feed", "excluded", "probe_pitch", "stylus_radius", "spindle") + (
+                     "feed", "excluded", "probe_pitch", "stylus_radius", "spindle",
+                     "flank_depth", "flank_width", "flank_margin") + (
                          ("part_radius",) if self.part_radius is not None else ()):
             value = getattr(self, name)
             if not isinstance(value, (int, float)) or not np.isfinite(value) or value <= 0:
@@ -149,6 +183,38 @@ class SlotOptions:
         if self.spacing <= self.tool_diameter:
             raise InvalidOptionError("spacing", self.spacing,
                                      f"more than the tool diameter {self.tool_diameter} m")
+        if self.flank_width <= 2 * self.stylus_radius:
+            raise InvalidOptionError(
+                "flank_width", self.flank_width, f"more than 2 × the stylus radius = "
+                f"{2 * self.stylus_radius * MM_PER_M:g} mm, so that the stylus touches the land")
+        if self.flank_depth >= self.tool_diameter / 2:
+            raise InvalidOptionError(
+                "flank_depth", self.flank_depth, f"less than the tool radius "
+                f"{self.tool_diameter / 2 * MM_PER_M:g} mm (a radial depth of cut)")
+
+
+def flank_lever(options: SlotOptions) -> float:
+    """Distance [m] along the tool axis from a flank tool's tip to the land's centre line, where
+    the flank surface is probed: half the land's width plus the margin."""
+    return options.flank_width / 2 + options.flank_margin
+
+
+def measured_placement(placed: PlacedPattern, options: SlotOptions | None = None
+                       ) -> PlacedPattern:
+    """The placement whose ``ΔJ`` (SURFACE convention) predicts what the probing plan measures.
+
+    An end-mill slot's bottom is cut by the tip: ``placed`` with no lever. A flank land is cut
+    by the tool's side :func:`flank_lever` up the axis from the tip, with the tip that far
+    beyond the pattern's point: ``placed`` with that :attr:`PlacedPattern.lever` (its EXV row;
+    the side's radial offset does not move the surface along its normal to first order).
+
+    Args:
+        placed: A pattern placed as for :func:`build_test_part`.
+        options: The slot options the part was designed with (default :class:`SlotOptions`).
+    """
+    lever = flank_lever(options or SlotOptions()) if placed.pattern.process is Process.FLANK \
+        else 0.0
+    return dataclasses.replace(placed, lever=lever)
 
 
 @dataclass(frozen=True)
@@ -187,9 +253,9 @@ def _frame(machine: Machine, placed: PlacedPattern,
     return R_dcl @ placed.pattern.feature_rotation().T
 
 
-def _half_moves(machine: Machine, placed: PlacedPattern, centre: np.ndarray, frame: np.ndarray,
-                half: int, rotary: Sequence[float], options: SlotOptions, label: str
-                ) -> list[Move]:
+def _end_mill_half(machine: Machine, placed: PlacedPattern, centre: np.ndarray,
+                   frame: np.ndarray, half: int, rotary: Sequence[float], options: SlotOptions,
+                   label: str) -> list[Move]:
     """Approach, plunge, cut towards the meeting point, retract: one half of one slot.
 
     The approach and retract are along the half's own tool axis ``k`` (out of the material);
@@ -199,8 +265,8 @@ def _half_moves(machine: Machine, placed: PlacedPattern, centre: np.ndarray, fra
     k = _frame(machine, placed, rotary)[:, 2]
     if float(k @ frame[:, 2]) < 1.0 - 1e-9:
         raise PatternDefinitionError(
-            placed.pattern.name, "the halves' tool axes differ: the test-part generator cuts "
-            "end-mill slots only", "a pattern whose halves share the tool axis")
+            placed.pattern.name, "the halves' tool axes differ: an end mill would not cut one "
+            "slot", "a pattern whose halves share the tool axis, or process flank")
     sign = -1.0 if half == 1 else 1.0
     start = centre + sign * 0.5 * options.length * j
     surface = options.depth + options.clearance
@@ -212,15 +278,57 @@ def _half_moves(machine: Machine, placed: PlacedPattern, centre: np.ndarray, fra
             Move(Q[2], False, "CUT TO THE MEETING POINT"), Move(Q[3], False, "RETRACT")]
 
 
+def _flank_half(machine: Machine, placed: PlacedPattern, centre: np.ndarray, frame: np.ndarray,
+                half: int, rotary: Sequence[float], options: SlotOptions, label: str
+                ) -> list[Move]:
+    """Approach, radial plunge, climb cut along the land, retract: one half of a flank slot
+    (module docstring).
+
+    The tool tip is :func:`flank_lever` beyond ``centre`` along ``−k`` (this half's tool axis);
+    half 1 cuts the ``−ĵ`` side of the meeting point, half 2 the ``+ĵ`` side, each in the climb
+    direction ``n̂ × k`` for M3, from whichever end that makes first.
+    """
+    i, j = frame[:, 0], frame[:, 1]
+    n = -i
+    k = _frame(machine, placed, rotary)[:, 2]
+    feed = np.cross(n, k)
+    if abs(float(feed @ j)) < 1.0 - 1e-9:
+        raise PatternDefinitionError(
+            placed.pattern.name, "the halves' tool axes are neither parallel nor opposite",
+            "a flank pattern whose halves' tool axes are parallel or opposite")
+    far = centre + (-0.5 if half == 1 else 0.5) * options.length * j
+    start, end = (far, centre) if float(feed @ (centre - far)) > 0 else (centre, far)
+    tip = -flank_lever(options) * k
+    lift = (options.flank_depth + options.clearance) * n
+    points = np.array([start + tip + lift, start + tip, end + tip, end + tip + lift])
+    Q = inverse_kinematics(machine, points, np.tile(np.asarray(rotary), (4, 1)))
+    for q in Q:
+        check_limits(machine, placed, half, q)
+    cut = "CUT TO THE MEETING POINT" if end is centre else "CUT FROM THE MEETING POINT"
+    return [Move(Q[0], True, f"{label} HALF {half}: APPROACH"),
+            Move(Q[1], False, "PLUNGE"), Move(Q[2], False, cut), Move(Q[3], False, "RETRACT")]
+
+
+def _slot_centre(machine: Machine, placed: PlacedPattern, offset: float,
+                 options: SlotOptions) -> np.ndarray:
+    """Centre of one of a pattern's slots in W [m]: beside U along î (end-mill slots), or after
+    it along ĵ (flank lands)."""
+    frame = _frame(machine, placed)
+    if placed.pattern.process is Process.FLANK:
+        return np.asarray(placed.point) + offset * (options.length + options.spacing) * frame[:, 1]
+    return np.asarray(placed.point) + offset * options.spacing * frame[:, 0]
+
+
 def _slot_moves(machine: Machine, placed: PlacedPattern, slot: str, offset: float,
                 options: SlotOptions) -> list[Move]:
     frame = _frame(machine, placed)
-    centre = np.asarray(placed.point) + offset * options.spacing * frame[:, 0]
+    centre = _slot_centre(machine, placed, offset, options)
     pattern = placed.pattern
     second = pattern.first if slot == "R" else pattern.second
     label = f"PATTERN {pattern.name} SLOT {slot}"
-    return (_half_moves(machine, placed, centre, frame, 1, pattern.first, options, label)
-            + _half_moves(machine, placed, centre, frame, 2, second, options, label))
+    half = _flank_half if pattern.process is Process.FLANK else _end_mill_half
+    return (half(machine, placed, centre, frame, 1, pattern.first, options, label)
+            + half(machine, placed, centre, frame, 2, second, options, label))
 
 
 def _number(value: float, decimals: int) -> str:
@@ -265,16 +373,21 @@ def _program(machine: Machine, groups: Sequence[tuple[int, float, list[Move]]], 
     return out.getvalue()
 
 
-def _extent(options: SlotOptions) -> float:
-    """Radius about a pattern's point of a sphere holding its three slots [m]."""
+def _extent(options: SlotOptions, process: Process) -> float:
+    """Radius about a pattern's point of a sphere holding its three slots (for a flank pattern,
+    its three lands one after the other along ĵ and the tool tips) [m]."""
+    if process is Process.FLANK:
+        return float(np.linalg.norm((1.5 * options.length + options.spacing
+                                     + options.tool_diameter, flank_lever(options),
+                                     options.tool_diameter + options.flank_depth)))
     return float(np.hypot(options.length / 2 + options.tool_diameter,
                           options.spacing + options.tool_diameter))
 
 
 def _radius(placed: Sequence[PlacedPattern], options: SlotOptions) -> float:
     """Radius about the W origin of a sphere holding every slot and the part's envelope [m]."""
-    slots = max(float(np.linalg.norm(p.point)) for p in placed) + _extent(options) \
-        + options.clearance
+    slots = max(float(np.linalg.norm(p.point)) + _extent(options, p.pattern.process)
+                for p in placed) + options.clearance
     return max(slots, options.part_radius or 0.0)
 
 
@@ -283,17 +396,19 @@ def check_separate_slots(placed: Sequence[PlacedPattern], options: SlotOptions) 
     within :func:`_extent` of its point).
 
     Raises:
-        InvalidOptionError: For two patterns closer than twice that extent (naming them).
+        InvalidOptionError: For two patterns closer than the sum of their extents (naming
+            them).
     """
-    extent = _extent(options)
     for a, first in enumerate(placed):
         for second in placed[a + 1:]:
             distance = float(np.linalg.norm(np.subtract(first.point, second.point)))
-            if distance < 2 * extent:
+            needed = (_extent(options, first.pattern.process)
+                      + _extent(options, second.pattern.process))
+            if distance < needed:
                 raise InvalidOptionError(
                     "point", f"patterns {first.pattern.name} and {second.pattern.name} "
                     f"{distance * MM_PER_M:.2f} mm apart",
-                    f"points at least {2 * extent * MM_PER_M:.1f} mm apart, so that their "
+                    f"points at least {needed * MM_PER_M:.1f} mm apart, so that their "
                     "slots do not overlap (one point per pattern)")
 
 
@@ -307,14 +422,18 @@ def _probe_rows(machine: Machine, placed: PlacedPattern, options: SlotOptions
     pattern = placed.pattern
     rotary = np.asarray(pattern.first)
     R = pattern.feature_rotation()
-    surfaces = [("bottom", np.zeros(3), R[2])]
-    if options.probe_walls:  # half the depth above the bottom (k points out of the material)
+    if pattern.process is Process.FLANK:  # the land's centre line, r below the tool axis
+        surfaces = [("flank", 0.5 * options.tool_diameter * i, -R[0])]
+    else:
+        surfaces = [("bottom", np.zeros(3), R[2])]
+    if options.probe_walls and pattern.process is Process.END_MILL_SLOT:
+        # half the depth above the bottom (k points out of the material)
         surfaces.append(("wall", 0.5 * options.tool_diameter * i + 0.5 * options.depth * k,
                          -R[0]))
     linear = [machine.axis_names.index(a) for a in ("X", "Y", "Z")]
     labels, points, normals = [], [], []
     for slot, offset in SLOTS:
-        centre = np.asarray(placed.point) + offset * options.spacing * i
+        centre = _slot_centre(machine, placed, offset, options)
         for half, sign in ((1, -1.0), (2, 1.0)):
             for name, shift, normal in surfaces:
                 for n, distance in enumerate((options.excluded,
@@ -342,19 +461,20 @@ def build_test_part(machines: Machine | MachineSet, placed: Sequence[PlacedPatte
 
     Raises:
         UnreachableIndexationError: If a move leaves the axis limits (naming the half and axis).
-        PatternDefinitionError: For a flank pattern (not generated: module docstring), or a
+        PatternDefinitionError: For an end-mill pattern whose halves do not share the tool
+            axis, a flank pattern whose halves' axes are neither parallel nor opposite, or a
             thesis pattern on a machine whose rotary axes are not B and C.
-        InvalidOptionError: For inconsistent options, or slots of two patterns that overlap.
+        InvalidOptionError: For inconsistent options, a flank tool not longer than
+            :func:`flank_lever`, or slots of two patterns that overlap.
     """
     options = options or SlotOptions()
     if not placed:
         raise InvalidOptionError("placed", "()", "one or more placed patterns")
     for p in placed:
-        if p.pattern.process is not Process.END_MILL_SLOT:
-            raise PatternDefinitionError(
-                p.pattern.name, "a flank pattern: its halves have opposite tool axes and "
-                "flank cutting (the tool's side on the wall, from both sides) is not generated",
-                "end-mill-slot patterns (1-5, or a user pattern with process end-mill-slot)")
+        if p.pattern.process is Process.FLANK and p.tool_length <= flank_lever(options):
+            raise InvalidOptionError(
+                "flank_width", options.flank_width, f"a land narrower than twice the tool "
+                f"length {p.tool_length * MM_PER_M:g} mm of pattern {p.pattern.name}")
         check_rotary_axes(machine_for(machines, p.tool_length), p.pattern)
     check_separate_slots(placed, options)
     lengths = sorted({p.tool_length for p in placed})
@@ -463,4 +583,4 @@ def write_test_part(machines: MachineSet, placed: Sequence[PlacedPattern],
 
 
 __all__ = ["PLAN_COLUMNS", "SLOTS", "SlotOptions", "TestPart", "TestPartFiles",
-           "build_test_part", "write_test_part"]
+           "build_test_part", "flank_lever", "measured_placement", "write_test_part"]
