@@ -139,11 +139,20 @@ def test_program_evaluate_identify_round_trip(tmp_path, capsys) -> None:
                                         str(probed), "-o", str(output), "--json"])
     assert status == 0 and identified["convention"] == "surface"
     values = {e["name"]: e for e in identified["errors"]}
-    for name in ("EX0C", "EA0C", "EB0C", "EB0Z"):  # measured: 1.1 σ at most (EB0Z −35.7 ± 2.1)
+    for name in ("EX0C", "EA0C", "EB0C", "EB0Z"):  # each step placed where it was probed
         assert values[name]["identifiable"], name
         assert values[name]["value"] == pytest.approx(truth.link_errors[name] * 1e6,
-                                                      abs=2 * values[name]["uncertainty"])
-    assert identified["chi2"] < 1.0
+                                                      abs=0.05 * values[name]["uncertainty"])
+    assert identified["chi2"] < 1e-3
+    # without the plan's normal, radius and lever columns every step is placed at its
+    # pattern's point: EB0Z was 1.1 σ off (−35.67 ± 2.09 µrad)
+    bare = tmp_path / "bare.csv"
+    bare.write_text("slot,half,point,x,y,z\n" + "".join(
+        ",".join(map(str, r[:6])) + "\n" for r in rows), encoding="utf-8")
+    _, at_points = _json(capsys, ["identify", "--patterns", "1-5", "--probed", str(bare),
+                                  "--json"])
+    eb0z = {e["name"]: e for e in at_points["errors"]}["EB0Z"]
+    assert abs(eb0z["value"] - truth.link_errors["EB0Z"] * 1e6) > 0.5 * eb0z["uncertainty"]
     assert load_error_file(output).link_errors["EX0C"] == pytest.approx(-102e-6, abs=1e-6)
     assert main(["compensate", "hu40t", "--errors", str(output), "--gcode",
                  str(MACHINES / "hu40t" / "slot.nc"), "-o", str(tmp_path / "slot.comp.nc"),
@@ -163,7 +172,7 @@ def test_program_evaluate_identify_round_trip_with_the_flank_patterns(tmp_path, 
     """mismatch-program --patterns 1-7 (flank lands for 6 and 7, a second tool) → verify → a
     probe simulated on the actual machine → mismatch-evaluate (6, 7: EXV of the flank land) →
     identify --patterns 1-7: pattern 7's land sees EB0Z with 2 L, so its uncertainty falls
-    below that of patterns 1-5 alone (2.09 µrad)."""
+    below that of patterns 1-5 alone (1.98 µrad)."""
     points = _point_options(range(1, 6)) + [
         a for n in (6, 7) for a in ("--point", " ".join(map(str, FLANK_POINTS[n])))]
     assert main(["mismatch-program", "--patterns", "1-7", *points, "--depth", "7",
@@ -192,12 +201,12 @@ def test_program_evaluate_identify_round_trip_with_the_flank_patterns(tmp_path, 
     assert flank["7"]["uncompensated"] == pytest.approx(-2 * 212.48 * eb0z * 1e-3, abs=1.0)
     status, identified = _json(capsys, ["identify", "--patterns", "1-7", *points, "--probed",
                                         str(probed), "--json"])
-    assert status == 0 and identified["chi2"] < 1.0
+    assert status == 0 and identified["chi2"] < 1e-3
     values = {e["name"]: e for e in identified["errors"]}
     for name in ("EX0C", "EA0C", "EB0C", "EB0Z"):
         assert values[name]["value"] == pytest.approx(truth.link_errors[name] * 1e6,
-                                                      abs=2 * values[name]["uncertainty"])
-    assert values["EB0Z"]["uncertainty"] < 2.0
+                                                      abs=0.05 * values[name]["uncertainty"])
+    assert values["EB0Z"]["uncertainty"] < 1.6  # patterns 1-5 alone: 1.98 µrad
 
 
 def test_identify_refuses_a_fit_that_does_not_explain_the_data(tmp_path, capsys) -> None:

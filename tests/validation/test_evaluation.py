@@ -143,7 +143,7 @@ def test_probe_simulated_on_flank_lands_measures_the_predicted_step(width) -> No
     rng = np.random.default_rng(5)
     for _ in range(3):
         errors = ErrorSet.random(names, rng, 30e-6, 30e-6)
-        rows, centres = simulate_probe(machines, errors, test_part.plan, placed, options)
+        rows, centres = simulate_probe(machines, errors, test_part.plan, placed)
         evaluation = evaluate_mismatches(parse_probed_points(_csv(rows)), patterns)
         assert sorted((r.pattern, r.component) for r in evaluation.results) == [
             ("6", "EXV"), ("7", "EXV"), ("u", "EXV")]
@@ -203,7 +203,22 @@ def test_bad_probed_files(tmp_path, part) -> None:
         read_probed_points(tmp_path / "none.csv")
     path = Path(tmp_path / "ok.csv")
     path.write_text(good, encoding="utf-8")
-    assert len(read_probed_points(path)) == len(test_part.plan)
+    points = read_probed_points(path)
+    assert len(points) == len(test_part.plan)
+    walls = [p for p in points if p.surface == "wall"]
+    assert walls and all(p.radius == pytest.approx(0.0047625) and p.lever == pytest.approx(0.0035)
+                         for p in walls)  # the tool point that cut the wall: r, depth / 2
+    header = "slot,half,point,x,y,z,nx,ny,nz,radius\n"
+    with pytest.raises(ProbeFileError, match=r"probed.csv:1: column\(s\) nx, ny, nz, radius "
+                                             "without lever"):
+        parse_probed_points(header + "3U,1,bottom-1,0,0,0,0,0,1,0\n", "probed.csv")
+    header = "slot,half,point,x,y,z,nx,ny,nz,radius,lever\n"
+    with pytest.raises(ProbeFileError, match=r"probed.csv:2: normal \(0.0, 0.0, 2.0\)"):
+        parse_probed_points(header + "3U,1,bottom-1,0,0,0,0,0,2,0,0\n", "probed.csv")
+    with pytest.raises(ProbeFileError, match="lever 'nan' is not a finite number"):
+        parse_probed_points(header + "3U,1,bottom-1,0,0,0,0,0,1,0,nan\n", "probed.csv")
+    with pytest.raises(ProbeFileError, match="lever -1"):
+        parse_probed_points(header + "3U,1,bottom-1,0,0,0,0,0,1,0,-1\n", "probed.csv")
 
 
 def test_duplicate_rows_are_refused(part) -> None:

@@ -64,6 +64,7 @@ from machtool.validation.identification import (
     identify,
     minimal_link_errors,
     observability,
+    probed_placements,
     search_observable,
 )
 from machtool.validation.programs import (
@@ -650,13 +651,20 @@ def run_identify(args: argparse.Namespace) -> int:
     if args.output:
         check_outputs({"--mismatches" if args.mismatches else "--probed": source},
                       {"-o": args.output})
+    probed = None
     if args.mismatches:
         measured = read_mismatches(args.mismatches)
     else:
-        measured = evaluate_mismatches(read_probed_points(args.probed), _patterns(args),
-                                       source=args.probed).measured("U")
+        if args.separation:
+            raise InvalidOptionError("--separation", args.separation, "0 with --probed: the "
+                                     "probed points say where each step was measured")
+        evaluation = evaluate_mismatches(read_probed_points(args.probed), _patterns(args),
+                                         source=args.probed)
+        measured = evaluation.measured("U")
         options = SlotOptions(flank_width=args.flank_width / MM_PER_M)
-        placed = [measured_placement(p, options) for p in placed]
+        probed = probed_placements(machines, [measured_placement(p, options) for p in placed],
+                                   {k: v for k, v in evaluation.probed("U").items()
+                                    if k in measured})
     convention = Convention(args.convention)
     walls = sorted(p for p, c in measured if c != "EZV")
     if args.probed and convention is Convention.THESIS and walls:
@@ -664,8 +672,12 @@ def run_identify(args: argparse.Namespace) -> int:
             "--convention", convention.value, "surface with --probed: a probe measures the "
             "step between the surfaces (Eq. 4-8), and the thesis convention's side-wall rows "
             f"(patterns {', '.join(walls)}) are the sum of the halves' displacements")
-    deltas = mismatch_sensitivities(machines, placed, convention=convention,
-                                    separation=args.separation / MM_PER_M)
+    if probed is None:
+        deltas = mismatch_sensitivities(machines, placed, convention=convention,
+                                        separation=args.separation / MM_PER_M)
+    else:  # one ΔJ per measured step, where it was probed
+        deltas = dict(zip(probed, mismatch_sensitivities(machines, list(probed.values()),
+                                                         convention=convention), strict=True))
     result = identify(deltas, measured, sigma=args.sigma / UM_PER_M,
                       check_fit=not args.accept_misfit)
     if args.output and not any(result.report.identifiable):

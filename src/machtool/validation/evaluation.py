@@ -10,7 +10,11 @@ ignored; the probing plan of :mod:`machtool.validation.programs` has them first)
 - ``point``: ``bottom-N``, ``wall-N`` or ``flank-N`` (the surface probed, Fig. 4-9; ``flank``:
   the land of a flank pattern, :mod:`machtool.validation.programs`);
 - ``x, y, z``: the probed point [mm], machine coordinates at the pattern's probing indexation
-  (the first half's), so that the tool frame's axes are the machine's.
+  (the first half's), so that the tool frame's axes are the machine's;
+- optional ``nx, ny, nz`` (the surface's normal, machine coordinates), ``radius`` and ``lever``
+  [mm] (where on the tool the surface was cut), as the plan gives them: with them,
+  :func:`machtool.validation.identification.probed_placements` places each measured step
+  where it was probed.
 
 For each slot and surface the mismatch is the mean of the first half's points minus the mean
 of the second half's, along the feature frame's axis of that surface (``k`` for the bottom:
@@ -54,6 +58,8 @@ from machtool.volumetric import TWIST_NAMES
 SURFACES: Mapping[str, tuple[str, int]] = {"bottom": ("EZV", 2), "wall": ("EXV", 0),
                                            "flank": ("EXV", 0)}
 REQUIRED_COLUMNS = ("slot", "half", "point", "x", "y", "z")
+#: Columns read when the file has them all (:class:`ProbedPoint`).
+OPTIONAL_COLUMNS = ("nx", "ny", "nz", "radius", "lever")
 #: Largest probed-points or mismatches file read [bytes].
 MAX_FILE_BYTES = 16 * 1024 * 1024
 _SLOT = re.compile(r"^(?P<pattern>.+?)(?P<slot>[RUC])$")
@@ -72,6 +78,9 @@ class ProbedPoint:
         label: The point's label as written (``"bottom-1"``).
         position: Probed point [m], (3,), machine coordinates at the probing indexation.
         line: Line of the file.
+        normal: The surface's normal (machine coordinates), or None if the file has none.
+        radius: Distance of the cutting tool point from the tool axis [m], or None.
+        lever: Distance of the cutting tool point up the tool axis from the tip [m], or None.
     """
 
     pattern: str
@@ -81,6 +90,9 @@ class ProbedPoint:
     label: str
     position: tuple[float, float, float]
     line: int
+    normal: tuple[float, float, float] | None = None
+    radius: float | None = None
+    lever: float | None = None
 
 
 @dataclass(frozen=True)
@@ -93,6 +105,10 @@ class SlotMismatch:
         component: ``"EZV"`` (bottom) or ``"EXV"`` (side wall, flank land).
         value: Mean of half 1 minus mean of half 2 along the surface's axis [m].
         points: Points used (both halves).
+        second: Mean of the second half's points [m], machine coordinates at the probing
+            indexation (Eq. 4-8 minus the reference measures the step there, module docstring).
+        normal: Mean normal of the second half's points (machine coordinates), radius and
+            lever [m] of its cutting tool point: None unless the file gives them.
     """
 
     pattern: str
@@ -100,6 +116,10 @@ class SlotMismatch:
     component: str
     value: float
     points: int
+    second: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    normal: tuple[float, float, float] | None = None
+    radius: float | None = None
+    lever: float | None = None
 
 
 @dataclass(frozen=True)
@@ -140,6 +160,11 @@ class MismatchEvaluation:
     def component(self, name: str) -> tuple[PatternResult, ...]:
         """The rows of one component (``"EXV"``: Table 4-4, ``"EZV"``: Table 4-5)."""
         return tuple(r for r in self.results if r.component == name)
+
+    def probed(self, slot: str = "U") -> dict[tuple[str, str], SlotMismatch]:
+        """The slot mismatches of one slot letter: (pattern, component) → its first bracket of
+        Eq. 4-8, with where its second half was probed."""
+        return {(s.pattern, s.component): s for s in self.slots if s.slot == slot}
 
     def measured(self, slot: str = "U") -> dict[tuple[str, str], float]:
         """Eq. 4-8 mismatches of one slot letter: (pattern, component) → value [m]."""
@@ -183,8 +208,36 @@ def _parse_row(row: Mapping[str, str], file: str, line: int) -> ProbedPoint:
             raise ProbeFileError(file, line, f"{column} {text!r} is not a finite number",
                                  "coordinates in mm")
         position.append(value / MM_PER_M)
+    normal, radius, lever = _tool_columns(row, file, line)
     return ProbedPoint(slot["pattern"], slot["slot"], int(half_text), point["surface"], label,
-                       (position[0], position[1], position[2]), line)
+                       (position[0], position[1], position[2]), line, normal, radius, lever)
+
+
+def _number_cell(row: Mapping[str, str], column: str, file: str, line: int) -> float:
+    text = _cell(row, column, file, line)
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not math.isfinite(value):
+        raise ProbeFileError(file, line, f"{column} {text!r} is not a finite number",
+                             "the plan's value (mm for radius and lever)")
+    return value
+
+
+def _tool_columns(row: Mapping[str, str], file: str, line: int
+                  ) -> tuple[tuple[float, float, float] | None, float | None, float | None]:
+    """The optional ``nx, ny, nz, radius, lever`` of a row (all or none)."""
+    present = [c for c in OPTIONAL_COLUMNS if c in row and row[c] is not None]
+    if not present:
+        return None, None, None
+    n = tuple(_number_cell(row, c, file, line) for c in ("nx", "ny", "nz"))
+    radius, lever = (_number_cell(row, c, file, line) / MM_PER_M for c in ("radius", "lever"))
+    if abs(math.hypot(*n) - 1.0) > 1e-6 or radius < 0 or lever < 0:
+        raise ProbeFileError(file, line, f"normal {n}, radius {radius * MM_PER_M:g}, lever "
+                             f"{lever * MM_PER_M:g}", "a unit normal and a radius and lever "
+                             ">= 0 [mm], as the probing plan gives them")
+    return (n[0], n[1], n[2]), radius, lever
 
 
 def read_text(path: str | os.PathLike[str], what: str) -> str:
@@ -243,6 +296,12 @@ def parse_probed_points(text: str, file: str = "<string>") -> tuple[ProbedPoint,
     if missing:
         raise ProbeFileError(file, 1, f"missing column(s) {', '.join(missing)}",
                              "a header with " + ", ".join(REQUIRED_COLUMNS))
+    optional = [c for c in OPTIONAL_COLUMNS if c in header]
+    if optional and len(optional) != len(OPTIONAL_COLUMNS):
+        absent = [c for c in OPTIONAL_COLUMNS if c not in header]
+        raise ProbeFileError(file, 1, f"column(s) {', '.join(optional)} without "
+                             f"{', '.join(absent)}", "all of " + ", ".join(OPTIONAL_COLUMNS)
+                             + " (as the probing plan has them) or none")
     reader.fieldnames = header
     points = []
     seen: dict[tuple[str, str, int, str], int] = {}
@@ -275,8 +334,15 @@ def _slot_mismatch(points: Sequence[ProbedPoint], pattern: Pattern, file: str
                 f"points of half {other} only, none of half {half}",
                 "points of both halves of every probed slot surface (Eq. 4-8)")
         means.append(np.mean(np.array(mine), axis=0))
+    second = [p for p in points if p.half == 2]
+    normal = radius = lever = None
+    if all(p.normal is not None for p in second):
+        normal = tuple(float(v) for v in np.mean([p.normal for p in second], axis=0))
+        radius = float(np.mean([p.radius for p in second]))
+        lever = float(np.mean([p.lever for p in second]))
     return SlotMismatch(first.pattern, first.slot, component,
-                        float(axis @ (means[0] - means[1])), len(points))
+                        float(axis @ (means[0] - means[1])), len(points),
+                        tuple(float(v) for v in means[1]), normal, radius, lever)
 
 
 def _pattern_of(name: str, patterns: Mapping[str, Pattern], file: str, line: int) -> Pattern:
@@ -445,7 +511,7 @@ def plot_evaluation(evaluation: MismatchEvaluation, path: str | os.PathLike[str]
         files.open_binary(path).write(data)
 
 
-__all__ = ["MAX_FILE_BYTES", "REQUIRED_COLUMNS", "SURFACES", "MismatchEvaluation",
-           "PatternResult", "ProbedPoint", "SlotMismatch", "evaluate_mismatches",
-           "format_evaluation", "parse_probed_points", "plot_evaluation", "read_mismatches",
-           "read_probed_points", "read_text"]
+__all__ = ["MAX_FILE_BYTES", "OPTIONAL_COLUMNS", "REQUIRED_COLUMNS", "SURFACES",
+           "MismatchEvaluation", "PatternResult", "ProbedPoint", "SlotMismatch",
+           "evaluate_mismatches", "format_evaluation", "parse_probed_points", "plot_evaluation",
+           "read_mismatches", "read_probed_points", "read_text"]

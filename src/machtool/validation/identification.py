@@ -14,6 +14,8 @@ Table 1-5, Eq. 4-3).
   workpiece and the tool, leaving 8 for the machine (Eq. 4-3 for WCBXFZYSt).
 - :func:`identify`: least squares ``Ep = ΔJ⁺ δ`` from measured mismatches with their standard
   uncertainties ``σ² (ΔJᵀΔJ)⁺`` (Gauss–Markov: independent measurements of equal uncertainty).
+  :func:`probed_placements` places each probed step where Eq. 4-8 measures it (the second
+  half's mean probed point, on the tool point that cut it), instead of at the pattern's point.
 
 Scaling: the columns mix lengths (EX0C) and angles (EB0Z). Ranks, condition numbers and null
 spaces are computed with every error in µm or µrad and every row in µm or µrad, which weighs
@@ -30,6 +32,7 @@ import numpy as np
 import scipy.linalg
 import scipy.stats
 
+from machtool.ephemeral import MachineSet
 from machtool.errors.catalogue import link_error_names, parse_error_name
 from machtool.errors.errorset import ErrorSet
 from machtool.machine import Machine
@@ -37,8 +40,10 @@ from machtool.validation._errors import IdentificationError
 from machtool.validation.delta_jacobian import (
     Convention,
     MismatchSensitivity,
+    machine_for,
     mismatch_sensitivities,
 )
+from machtool.validation.evaluation import SlotMismatch
 from machtool.validation.patterns import Pattern, PlacedPattern, Process
 from machtool.volumetric import TWIST_NAMES
 
@@ -474,7 +479,48 @@ class Identification:
 MIN_P_VALUE = 1e-6
 
 
-def identify(sensitivities: Sequence[MismatchSensitivity],
+def probed_placements(machines: Machine | MachineSet, placed: Sequence[PlacedPattern],
+                      probed: Mapping[tuple[str, str], SlotMismatch]
+                      ) -> dict[tuple[str, str], PlacedPattern]:
+    """Where each probed step is measured: (pattern, component) → the pattern placed there.
+
+    With the reference slot subtracted, Eq. 4-8 measures the SURFACE step at the U slot's
+    second half's mean probed point (:mod:`machtool.validation.evaluation`). That point is
+    moved onto the tool axis (``radius`` along the surface's normal) and given the ``lever`` of
+    the tool point that cut it (:attr:`PlacedPattern.lever`), so the tips lie where they cut.
+    A step whose file has no normal, radius and lever stays at the pattern's point.
+
+    Args:
+        machines: The nominal machine(s) (their forward kinematics turn the probing
+            coordinates into W).
+        placed: The patterns as cut (:func:`machtool.validation.programs.measured_placement`
+            for those without the plan's columns).
+        probed: :meth:`MismatchEvaluation.probed` of the U slots.
+
+    Raises:
+        IdentificationError: For a probed pattern that is not placed.
+    """
+    by_name = {p.pattern.name: p for p in placed}
+    out = {}
+    for (name, component), step in probed.items():
+        if name not in by_name:
+            raise IdentificationError(f"probed slots of pattern {name!r}",
+                                      "patterns " + ", ".join(by_name))
+        p = by_name[name]
+        if step.normal is None or step.radius is None or step.lever is None:
+            out[(name, component)] = p
+            continue
+        machine = machine_for(machines, p.tool_length)
+        q = np.r_[step.second, p.pattern.first]
+        R, w = machine.tool_in_workpiece(q[None], actual=False)
+        point = w[0] + step.radius * (R[0] @ np.asarray(step.normal))
+        out[(name, component)] = PlacedPattern(p.pattern, tuple(point), p.tool_length,
+                                               step.lever)
+    return out
+
+
+def identify(sensitivities: Sequence[MismatchSensitivity]
+             | Mapping[tuple[str, str], MismatchSensitivity],
              measured: Mapping[tuple[str, str], float], *, sigma: float = 1e-6,
              check_fit: bool = True) -> Identification:
     """Least squares link errors from measured mismatches (Eq. 4-7 inverted).
@@ -486,7 +532,8 @@ def identify(sensitivities: Sequence[MismatchSensitivity],
 
     Args:
         sensitivities: ``ΔJ`` of the patterns measured (for probed slots, Eq. 4-8 measures the
-            SURFACE convention's step).
+            SURFACE convention's step), or one per (pattern, component) measured
+            (:func:`probed_placements`).
         measured: (pattern name, component) → measured mismatch [m] (or [rad]); Eq. 4-8's
             value of the uncompensated slots.
         sigma: Standard uncertainty of each measured mismatch [m].
@@ -498,20 +545,24 @@ def identify(sensitivities: Sequence[MismatchSensitivity],
     """
     if not np.isfinite(sigma) or sigma <= 0:
         raise IdentificationError(f"sigma {sigma!r}", "a finite uncertainty > 0 [m]")
-    by_name = {s.placed.pattern.name: s for s in sensitivities}
+    if isinstance(sensitivities, Mapping):
+        by_key = dict(sensitivities)
+    else:
+        by_key = {(s.placed.pattern.name, c): s for s in sensitivities for c in TWIST_NAMES}
+    known = sorted({pattern for pattern, _ in by_key})
     rows, values, labels = [], [], []
     for (pattern, component), value in measured.items():
-        if pattern not in by_name or component not in TWIST_NAMES:
+        if (pattern, component) not in by_key:
             raise IdentificationError(f"measured mismatch of pattern {pattern!r}, {component!r}"
-                                      " has no sensitivity", "patterns " + ", ".join(by_name)
+                                      " has no sensitivity", "patterns " + ", ".join(known)
                                       + " and components EXV..ECV")
-        rows.append(by_name[pattern].rows([component])[0])
+        rows.append(by_key[(pattern, component)].rows([component])[0])
         values.append(float(value))
         labels.append(f"{pattern}:{component}")
     if not rows:
         raise IdentificationError("no measured mismatches", "one or more (pattern, component)")
     A, b = np.array(rows), np.array(values)
-    names = sensitivities[0].names
+    names = next(iter(by_key.values())).names
     report = _report(A, labels, names)
     U, s, Vt = np.linalg.svd(A, full_matrices=False)
     r = report.rank
@@ -538,5 +589,5 @@ def identify(sensitivities: Sequence[MismatchSensitivity],
 
 __all__ = ["MIN_P_VALUE", "TOOL_ERROR_NAMES", "WORKPIECE_ERROR_NAMES", "Identification",
            "MinimalSet", "ObservabilityReport", "ObservableSearch", "candidate_patterns",
-           "identify", "iso_order", "minimal_link_errors", "observability", "search_observable",
-           "setup_sensitivities", "stack_rows"]
+           "identify", "iso_order", "minimal_link_errors", "observability", "probed_placements",
+           "search_observable", "setup_sensitivities", "stack_rows"]

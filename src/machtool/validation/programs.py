@@ -103,8 +103,13 @@ MAX_FEED = 20000.0
 MAX_SPINDLE = 60000.0
 #: Work offsets a program may select.
 WORK_OFFSETS = ("G54", "G55", "G56", "G57", "G58", "G59")
-#: Columns of the probing plan (and of a probed-points file, whose first six they are).
-PLAN_COLUMNS = ("slot", "half", "point", "x", "y", "z", "nx", "ny", "nz", "b", "c")
+#: Columns of the probing plan (and of a probed-points file, whose first six they are): the
+#: nominal contact point [mm], its surface's normal (machine coordinates at the probing
+#: indexation), that indexation [deg], and where on the tool that surface was cut [mm]:
+#: ``radius`` from the tool axis, ``lever`` up the axis from the tip (bottom 0, 0; side wall
+#: r, half the depth; flank land r, :func:`flank_lever`).
+PLAN_COLUMNS = ("slot", "half", "point", "x", "y", "z", "nx", "ny", "nz", "b", "c", "radius",
+                "lever")
 
 
 @dataclass(frozen=True)
@@ -415,39 +420,43 @@ def check_separate_slots(placed: Sequence[PlacedPattern], options: SlotOptions) 
 def _probe_rows(machine: Machine, placed: PlacedPattern, options: SlotOptions
                 ) -> list[tuple[object, ...]]:
     """Fig. 4-9: two points per half and surface, outside area A, probed at the first
-    indexation: machine X Y Z of the nominal contact points [mm] and the surface normals in
-    machine coordinates (out of the material; the probe approaches along −n)."""
+    indexation: machine X Y Z of the nominal contact points [mm], the surface normals in
+    machine coordinates (out of the material; the probe approaches along −n), and the radius
+    and lever [mm] of the tool point that cut them (:data:`PLAN_COLUMNS`)."""
     frame = _frame(machine, placed)
     i, j, k = frame.T
     pattern = placed.pattern
     rotary = np.asarray(pattern.first)
     R = pattern.feature_rotation()
+    r = 0.5 * options.tool_diameter
     if pattern.process is Process.FLANK:  # the land's centre line, r below the tool axis
-        surfaces = [("flank", 0.5 * options.tool_diameter * i, -R[0])]
+        surfaces = [("flank", r * i, -R[0], (r, flank_lever(options)))]
     else:
-        surfaces = [("bottom", np.zeros(3), R[2])]
+        surfaces = [("bottom", np.zeros(3), R[2], (0.0, 0.0))]
     if options.probe_walls and pattern.process is Process.END_MILL_SLOT:
         # half the depth above the bottom (k points out of the material)
-        surfaces.append(("wall", 0.5 * options.tool_diameter * i + 0.5 * options.depth * k,
-                         -R[0]))
+        lever = 0.5 * options.depth
+        surfaces.append(("wall", r * i + lever * k, -R[0], (r, lever)))
     linear = [machine.axis_names.index(a) for a in ("X", "Y", "Z")]
-    labels, points, normals = [], [], []
+    labels, points, normals, tools = [], [], [], []
     for slot, offset in SLOTS:
         centre = _slot_centre(machine, placed, offset, options)
         for half, sign in ((1, -1.0), (2, 1.0)):
-            for name, shift, normal in surfaces:
+            for name, shift, normal, tool in surfaces:
                 for n, distance in enumerate((options.excluded,
                                               options.excluded + options.probe_pitch), 1):
                     labels.append((f"{pattern.name}{slot}", half, f"{name}-{n}"))
                     points.append(centre + shift + sign * (distance + options.stylus_radius) * j)
                     normals.append(normal)
+                    tools.append(tool)
     Q = inverse_kinematics(machine, np.array(points), np.tile(rotary, (len(points), 1)))
     for q in Q:
         check_limits(machine, placed, 1, q)
     angles = (rotary * DEG_PER_RAD).tolist()
     return [(*label, *(np.round(q[linear] * MM_PER_M, 6) + 0.0).tolist(),
-             *(np.round(normal, 9) + 0.0).tolist(), *angles)
-            for label, q, normal in zip(labels, Q, normals, strict=True)]
+             *(np.round(normal, 9) + 0.0).tolist(), *angles,
+             *(round(v * MM_PER_M, 6) for v in tool))
+            for label, q, normal, tool in zip(labels, Q, normals, tools, strict=True)]
 
 
 def build_test_part(machines: Machine | MachineSet, placed: Sequence[PlacedPattern],
