@@ -462,6 +462,10 @@ def run_mismatch(args: argparse.Namespace) -> int:
     for document in documents:
         _print_sensitivity(document)
     print("* the components the pattern measures (Tables 4-2: EXV, 4-3: EZV)")
+    if any(p.pattern.process is Process.FLANK for p in placed):
+        print("  (flank patterns: Table 4-3's EZV is along the tool axis; the test part of "
+              "mismatch-program probes the flank land, whose step is the surface convention's "
+              "EXV of the tool's side, README 'Flank patterns 6 and 7')")
     return 0
 
 
