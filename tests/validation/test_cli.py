@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 from probe_sim import plan_csv, simulate_probe
 
+from machtool.cli.compensate import load_tool_table
 from machtool.cli.main import main
 from machtool.ephemeral import MachineSet
 from machtool.errors.errorset import ErrorSet
@@ -81,6 +82,14 @@ def test_bad_input_is_one_line_and_status_2(capsys, argv, message) -> None:
     assert len(err) == 1 and err[0].startswith("machtool: error: ") and message in err[0]
 
 
+def _cut_by(folder: Path) -> tuple[list[str], dict[int, float], str]:
+    """What cut the test part in ``folder``: the R/U and C source programs, the tool table,
+    and the compensated C program (with which the simulated C slots are cut)."""
+    texts = [(folder / name).read_text(encoding="utf-8")
+             for name in ("mismatch-RU.nc", "mismatch-C.nc", "mismatch-C.comp.nc")]
+    return texts[:2], load_tool_table(str(folder / "tools.yaml")), texts[2]
+
+
 def _point_options(numbers) -> list[str]:
     return [a for n in numbers for a in ("--point", " ".join(map(str, THESIS_POINTS_MM[n])))]
 
@@ -121,7 +130,8 @@ def test_program_evaluate_identify_round_trip(tmp_path, capsys) -> None:
         plan = [[r[0], int(r[1]), *r[2:]] for r in list(csv.reader(stream))[1:]]
     truth = load_error_file(SECOND)
     rows, _ = simulate_probe(MachineSet("hu40t", ErrorSet.zero()), truth, plan,
-                             {str(n): PlacedPattern.thesis(n) for n in range(1, 6)})
+                             {str(n): PlacedPattern.thesis(n) for n in range(1, 6)},
+                             *_cut_by(tmp_path))
     probed = tmp_path / "probed.csv"
     probed.write_text(plan_csv(rows), encoding="utf-8")
     _, mismatch = _json(capsys, ["mismatch", "--pattern", "1-5", "--convention", "surface",
@@ -165,12 +175,13 @@ def test_program_evaluate_identify_round_trip(tmp_path, capsys) -> None:
 
 
 #: Flank points beside the end-mill slots of patterns 1-5 at their recovered points [mm].
-FLANK_POINTS = {6: (0.0, -150.0, -80.0), 7: (0.0, 0.0, 240.0)}
+FLANK_POINTS = {6: (-100.0, -100.0, 60.0), 7: (0.0, 0.0, 230.0)}
 
 
 def test_program_evaluate_identify_round_trip_with_the_flank_patterns(tmp_path, capsys) -> None:
     """mismatch-program --patterns 1-7 (flank lands for 6 and 7, a second tool) → verify → a
-    probe simulated on the actual machine → mismatch-evaluate (6, 7: EXV of the flank land) →
+    probe simulated on the actual machine (C slots cut by the compensated program) →
+    mismatch-evaluate (6, 7: EXV of the flank land; C within 0.1 µm of −R) →
     identify --patterns 1-7: pattern 7's land sees EB0Z with 2 L, so its uncertainty falls
     below that of patterns 1-5 alone (1.98 µrad)."""
     points = _point_options(range(1, 6)) + [
@@ -190,7 +201,8 @@ def test_program_evaluate_identify_round_trip_with_the_flank_patterns(tmp_path, 
                                                                   / 1e3), 0.21248)
                    for n in (6, 7)})
     truth = load_error_file(SECOND)
-    rows, _ = simulate_probe(MachineSet("hu40t", ErrorSet.zero()), truth, plan, placed)
+    rows, _ = simulate_probe(MachineSet("hu40t", ErrorSet.zero()), truth, plan, placed,
+                             *_cut_by(tmp_path))
     probed = tmp_path / "probed.csv"
     probed.write_text(plan_csv(rows), encoding="utf-8")
     status, evaluation = _json(capsys, ["mismatch-evaluate", str(probed), "--json"])
@@ -199,6 +211,13 @@ def test_program_evaluate_identify_round_trip_with_the_flank_patterns(tmp_path, 
         ("6", "EXV"), ("7", "EXV")]
     eb0z = truth.link_errors["EB0Z"] * 1e6
     assert flank["7"]["uncompensated"] == pytest.approx(-2 * 212.48 * eb0z * 1e-3, abs=1.0)
+    # the C slots, cut by the compensated program on the actual machine: both halves land where
+    # they should, so Eq. 4-8 leaves minus the reference slot's own step (the first
+    # indexation's error along R, ≤ 0.5 µm), and the compensation removes > 95 % of U's
+    assert len(evaluation["results"]) == 12
+    for r in evaluation["results"]:
+        assert abs(r["compensated"] + r["reference"]) < 0.1, r
+        assert r["effectiveness"] > 95.0, r
     status, identified = _json(capsys, ["identify", "--patterns", "1-7", *points, "--probed",
                                         str(probed), "--json"])
     assert status == 0 and identified["chi2"] < 1e-3

@@ -33,6 +33,7 @@ from machtool.validation.programs import (
     SlotOptions,
     build_test_part,
     flank_lever,
+    land_side,
     measured_placement,
 )
 
@@ -106,7 +107,10 @@ def test_probe_simulated_on_the_actual_machine_measures_the_predicted_mismatch(p
     names = ("EA0B", "EC0B", "EX0C", "EA0C", "EB0C", "EB0Z", "EA0Y", "EC0Y")
     errors = ErrorSet.random(names, rng, 30e-6, 30e-6)
     placed = {str(n): PlacedPattern.thesis(n) for n in range(1, 6)}
-    rows, centres = simulate_probe(machines, errors, test_part.plan, placed)
+    rows, centres = simulate_probe(machines, errors, test_part.plan, placed,
+                                     [test_part.reference_and_uncompensated,
+                                      test_part.compensated_source],
+                                     test_part.tool_table)
     evaluation = evaluate_mismatches(parse_probed_points(_csv(rows)))
     assert len(evaluation.results) == 10  # EXV and EZV of patterns 1-5
     for n in range(1, 6):
@@ -143,7 +147,10 @@ def test_probe_simulated_on_flank_lands_measures_the_predicted_step(width) -> No
     rng = np.random.default_rng(5)
     for _ in range(3):
         errors = ErrorSet.random(names, rng, 30e-6, 30e-6)
-        rows, centres = simulate_probe(machines, errors, test_part.plan, placed)
+        rows, centres = simulate_probe(machines, errors, test_part.plan, placed,
+                                     [test_part.reference_and_uncompensated,
+                                      test_part.compensated_source],
+                                     test_part.tool_table)
         evaluation = evaluate_mismatches(parse_probed_points(_csv(rows)), patterns)
         assert sorted((r.pattern, r.component) for r in evaluation.results) == [
             ("6", "EXV"), ("7", "EXV"), ("u", "EXV")]
@@ -153,8 +160,9 @@ def test_probe_simulated_on_flank_lands_measures_the_predicted_step(width) -> No
             R = machine.tool_in_workpiece(machine.inverse_kinematics(
                 np.asarray(p.point), np.asarray(p.pattern.first))[None], actual=False)[0][0]
             line = np.mean(centres[(r.pattern, "flank")], axis=0)
-            here = PlacedPattern(p.pattern, tuple(line - 0.5 * options.tool_diameter * R[:, 0]),
-                                 p.tool_length)  # n = −î: the tool axis is r out of the land
+            normal = land_side(R) * R[:, 0]  # the land's outward normal (for 6, 7: W +z)
+            here = PlacedPattern(p.pattern, tuple(line + 0.5 * options.tool_diameter * normal),
+                                 p.tool_length)  # the tool axis, r out of the land
             delta = mismatch_sensitivity(machines, measured_placement(here, options), names,
                                          convention=Convention.SURFACE)
             assert delta.placed.lever == pytest.approx(flank_lever(options))
@@ -209,9 +217,24 @@ def test_bad_probed_files(tmp_path, part) -> None:
     assert walls and all(p.radius == pytest.approx(0.0047625) and p.lever == pytest.approx(0.0035)
                          for p in walls)  # the tool point that cut the wall: r, depth / 2
     header = "slot,half,point,x,y,z,nx,ny,nz,radius\n"
-    with pytest.raises(ProbeFileError, match=r"probed.csv:1: column\(s\) nx, ny, nz, radius "
-                                             "without lever"):
+    with pytest.raises(ProbeFileError, match=r"probed.csv:1: column\(s\) radius without lever"):
         parse_probed_points(header + "3U,1,bottom-1,0,0,0,0,0,1,0\n", "probed.csv")
+    # the plan before it had radius and lever (11 columns): read, each step at its pattern's point
+    old = "\n".join(",".join(line.split(",")[:11]) for line in lines)
+    old_points = parse_probed_points(old)
+    assert all(p.normal is not None and p.lever is None for p in old_points)
+    steps = evaluate_mismatches(old_points).probed("U")
+    assert steps and all(s.lever is None for s in steps.values())
+    short = [*lines[:2], ",".join(lines[2].split(",")[:6]), *lines[3:]]
+    with pytest.raises(ProbeFileError, match=r"probed.csv:3: empty 'nx' \(valid: the plan's nx "
+                                             "in every row"):
+        parse_probed_points("\n".join(short), "probed.csv")
+    mixed = lines[:]
+    k = next(n for n, line in enumerate(mixed) if line.startswith("3U,2,wall-2"))
+    mixed[k] = ",".join([*mixed[k].split(",")[:-1], "0"])
+    with pytest.raises(ProbeFileError, match=r"slot 3U half 2 wall: radius/lever 4.7625/0 mm, "
+                                             "line"):
+        evaluate_mismatches(parse_probed_points("\n".join(mixed), "probed.csv"))
     header = "slot,half,point,x,y,z,nx,ny,nz,radius,lever\n"
     with pytest.raises(ProbeFileError, match=r"probed.csv:2: normal \(0.0, 0.0, 2.0\)"):
         parse_probed_points(header + "3U,1,bottom-1,0,0,0,0,0,2,0,0\n", "probed.csv")
@@ -219,6 +242,8 @@ def test_bad_probed_files(tmp_path, part) -> None:
         parse_probed_points(header + "3U,1,bottom-1,0,0,0,0,0,1,0,nan\n", "probed.csv")
     with pytest.raises(ProbeFileError, match="lever -1"):
         parse_probed_points(header + "3U,1,bottom-1,0,0,0,0,0,1,0,-1\n", "probed.csv")
+    with pytest.raises(ProbeFileError, match=r"radius 1e\+06.*in \[0, 1000\] mm"):
+        parse_probed_points(header + "3U,1,bottom-1,0,0,0,0,0,1,1e6,0\n", "probed.csv")
 
 
 def test_duplicate_rows_are_refused(part) -> None:

@@ -195,12 +195,14 @@ def flank_part(machines):
 
 def _flank_geometry(machines: MachineSet, placed: PlacedPattern
                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """î, ĵ of the first half's tool frame in W, and both halves' tool axes k̂ in W."""
+    """The land's outward normal n̂ (±î of the first half's tool frame: up the workpiece's z),
+    ĵ of the first half's tool frame in W, and both halves' tool axes k̂ in W."""
     machine = machines.get(placed.tool_length * 1e3)
     R = machine.tool_in_workpiece(machine.inverse_kinematics(
         np.tile(placed.point, (2, 1)), np.array([placed.pattern.first, placed.pattern.second])),
         actual=False)[0]
-    return R[0][:, 0], R[0][:, 1], R[0][:, 2], R[1][:, 2]
+    i = R[0][:, 0]
+    return (i if i[2] > 0 else -i), R[0][:, 1], R[0][:, 2], R[1][:, 2]
 
 
 def _flank_centres(placed: PlacedPattern, j: np.ndarray, options: SlotOptions) -> dict:
@@ -213,7 +215,8 @@ def test_flank_halves_cut_the_land_with_the_tool_side_in_climb_milling(machines,
                                                                       flank_part) -> None:
     """Re-simulated tool tips of patterns 6 and 7: each half's tip runs ``flank_lever`` beyond
     the land's centre line along its own axis, with the axis r out of the flank surface (n̂ =
-    −î), a radial plunge and retract along n̂, a 15 mm cut on its own side of the meeting point
+    the workpiece's +z: the land's top), a radial plunge and retract along n̂, a 15 mm cut on
+    its own side of the meeting point
     in the climb direction n̂ × k̂ (M3); U and C halves towards the meeting point, R's second
     half from it; R both halves at the first indexation."""
     options = SlotOptions()
@@ -223,9 +226,9 @@ def test_flank_halves_cut_the_land_with_the_tool_side_in_climb_milling(machines,
                       + flank_part.compensated_source)  # (the nominal tip does not depend on L)
     for n in FLANK:
         placed = PlacedPattern.thesis(n)
-        i, j, k1, k2 = _flank_geometry(machines, placed)
+        normal, j, k1, k2 = _flank_geometry(machines, placed)
         assert abs(k1 @ k2 + 1) < 1e-9  # opposite tool axes
-        normal = -i
+        np.testing.assert_allclose(normal, (0.0, 0.0, 1.0), atol=1e-12)  # the top of a land
         for slot, centre in _flank_centres(placed, j, options).items():
             for half in (1, 2):
                 k = k1 if half == 1 or slot == "R" else k2
@@ -244,7 +247,9 @@ def test_flank_halves_cut_the_land_with_the_tool_side_in_climb_milling(machines,
                 motion = end - plunge
                 np.testing.assert_allclose(motion, 0.015 * np.cross(normal, k), atol=1e-7)
                 side = ((plunge + end) / 2 - centre) @ j
-                assert side == pytest.approx(-0.0075 if half == 1 else 0.0075, abs=1e-7)
+                first = -np.sign(np.cross(normal, k1) @ j)  # half 1: climbs to the meeting
+                assert side == pytest.approx(0.0075 * (first if half == 1 else -first),
+                                             abs=1e-7)
                 towards = np.linalg.norm(end - lever * -k - centre) < 1e-7
                 assert towards == (slot != "R" or half == 1), (n, slot, half)
 
@@ -275,10 +280,10 @@ def test_flank_rapids_end_clear_of_the_land(machines, flank_part) -> None:
                                                   actual=False)
     for (comment, _), tip, Rk in zip(blocks, p, R, strict=True):
         placed = names[comment.split()[1]]
-        i, j, _, _ = _flank_geometry(machines, placed)
+        normal, j, _, _ = _flank_geometry(machines, placed)
         centre = _flank_centres(placed, j, options)[comment.split()[3]]
         beyond = (tip - centre) @ Rk[:, 2] >= options.flank_width / 2 + options.clearance
-        above = (tip - centre) @ -i >= options.flank_depth + options.clearance - 1e-6
+        above = (tip - centre) @ normal >= options.flank_depth + options.clearance - 1e-6
         assert beyond or above, comment
 
 
@@ -289,24 +294,26 @@ def test_flank_probing_plan_lies_on_the_land_centre_line(machines, flank_part) -
     nominal = machines.get(212.48)
     for row in rows:
         placed = PlacedPattern.thesis(int(row[0][:-1]))
-        i, j, k, _ = _flank_geometry(machines, placed)
+        normal, j, k, _ = _flank_geometry(machines, placed)
         centre = _flank_centres(placed, j, options)[row[0][-1]]
         q = np.array([float(v) / 1e3 for v in row[3:6]] + [np.radians(float(row[9])),
                                                              np.radians(float(row[10]))])
         R, p = nominal.tool_in_workpiece(q[None], actual=False)
         offset = p[0] - centre
         assert row[2].startswith("flank-")
-        assert offset @ -i == pytest.approx(-0.0047625, abs=1e-9)  # on the surface, r below
+        assert offset @ normal == pytest.approx(-0.0047625, abs=1e-9)  # on the surface
         assert offset @ k == pytest.approx(0.0, abs=1e-9)  # on the land's centre line
         along = offset @ j
-        assert abs(along) >= 0.008 - 1e-9 and (along < 0) == (row[1] == "1")
-        np.testing.assert_allclose(R[0] @ np.array(row[6:9], float), -i, atol=1e-9)
+        first = -np.sign(np.cross(normal, k) @ j)
+        assert abs(along) >= 0.008 - 1e-9 and np.sign(along) == (first if row[1] == "1"
+                                                                  else -first)
+        np.testing.assert_allclose(R[0] @ np.array(row[6:9], float), normal, atol=1e-9)
 
 
 def test_flank_compensated_slots_pass_verify(tmp_path, machines) -> None:
     """Patterns 1-7 in one part (two tools: H1 137.9 mm, H2 212.48 mm); C compensated by the
     pipeline and verified."""
-    points = {7: (0.0, 0.0, 0.24)}
+    points = {6: (-0.1, -0.1, 0.06), 7: (0.0, 0.0, 0.23)}  # the README's, above the table
     placed = [PlacedPattern(thesis_pattern(n), points.get(n, PlacedPattern.thesis(n).point),
                             PlacedPattern.thesis(n).tool_length) for n in (3, 5, 6, 7)]
     files = write_test_part(machines, placed, tmp_path)
@@ -324,6 +331,12 @@ def test_flank_compensated_slots_pass_verify(tmp_path, machines) -> None:
 def test_flank_options_are_checked(machines) -> None:
     with pytest.raises(InvalidOptionError, match="flank_width"):
         SlotOptions(flank_width=0.005)  # not wider than the 6 mm stylus
+    with pytest.raises(InvalidOptionError, match=r"flank_width.*flute length 25.4 mm"):
+        SlotOptions(flank_width=0.025)  # 25 + 1 mm margin do not fit on the flutes
+    assert SlotOptions(flank_width=0.05, flute_length=0.06).flank_width == 0.05
+    with pytest.raises(InvalidOptionError, match=r"flute_length.*tool length 50 mm"):
+        build_test_part(machines, [PlacedPattern(thesis_pattern(7), (0.0, 0.0, 0.23), 0.05)],
+                        SlotOptions(flank_width=0.05, flute_length=0.06))
     with pytest.raises(InvalidOptionError, match="flank_depth"):
         SlotOptions(flank_depth=0.005)  # deeper than the tool radius
     with pytest.raises(InvalidOptionError, match="flank_margin"):

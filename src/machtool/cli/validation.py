@@ -213,6 +213,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--flank-depth", type=mm, default=1.0, metavar="MM",
                         help="radial depth of cut of the flank patterns [mm] (default 1, §4.5)")
     _add_flank_width(parser)
+    parser.add_argument("--flute-length", type=mm, default=25.4, metavar="MM",
+                        help="cutting length of the flank mill [mm]: the land and the tip's 1 mm "
+                             "margin must fit on it (default 25.4)")
     parser.set_defaults(run=run_mismatch_program)
 
     helper = "mismatches of probed slots (Eq. 4-8) and compensation effectiveness (Tables 4-4/4-5)"
@@ -482,7 +485,8 @@ def run_mismatch_program(args: argparse.Namespace) -> int:
         spacing=args.spacing / MM_PER_M, feed=args.feed, spindle=args.spindle,
         work_offset=args.work_offset, probe_walls=args.probe_walls,
         part_radius=None if args.part_radius is None else args.part_radius / MM_PER_M,
-        flank_depth=args.flank_depth / MM_PER_M, flank_width=args.flank_width / MM_PER_M)
+        flank_depth=args.flank_depth / MM_PER_M, flank_width=args.flank_width / MM_PER_M,
+        flute_length=args.flute_length / MM_PER_M)
     inputs = {"the machine file": description.file,
               "--errors": None if args.errors is None or errors_disabled(args.errors)
               else args.errors,
@@ -659,16 +663,18 @@ def run_identify(args: argparse.Namespace) -> int:
     if args.mismatches:
         measured = read_mismatches(args.mismatches)
     else:
-        if args.separation:
-            raise InvalidOptionError("--separation", args.separation, "0 with --probed: the "
-                                     "probed points say where each step was measured")
         evaluation = evaluate_mismatches(read_probed_points(args.probed), _patterns(args),
                                          source=args.probed)
         measured = evaluation.measured("U")
-        options = SlotOptions(flank_width=args.flank_width / MM_PER_M)
-        probed = probed_placements(machines, [measured_placement(p, options) for p in placed],
-                                   {k: v for k, v in evaluation.probed("U").items()
-                                    if k in measured})
+        steps = {k: v for k, v in evaluation.probed("U").items() if k in measured}
+        if any(v.lever is not None for v in steps.values()):
+            if args.separation:
+                raise InvalidOptionError("--separation", args.separation, "0 with a probed "
+                                         "file that has the plan's radius and lever: its "
+                                         "points say where each step was measured")
+            options = SlotOptions(flank_width=args.flank_width / MM_PER_M)
+            probed = probed_placements(
+                machines, [measured_placement(p, options) for p in placed], steps)
     convention = Convention(args.convention)
     walls = sorted(p for p, c in measured if c != "EZV")
     if args.probed and convention is Convention.THESIS and walls:

@@ -58,8 +58,12 @@ from machtool.volumetric import TWIST_NAMES
 SURFACES: Mapping[str, tuple[str, int]] = {"bottom": ("EZV", 2), "wall": ("EXV", 0),
                                            "flank": ("EXV", 0)}
 REQUIRED_COLUMNS = ("slot", "half", "point", "x", "y", "z")
-#: Columns read when the file has them all (:class:`ProbedPoint`).
-OPTIONAL_COLUMNS = ("nx", "ny", "nz", "radius", "lever")
+#: Columns read when the file has them, in groups of all or none (:class:`ProbedPoint`): the
+#: normal, and the tool point that cut the surface (the probing plan since it has them).
+OPTIONAL_GROUPS = (("nx", "ny", "nz"), ("radius", "lever"))
+OPTIONAL_COLUMNS = tuple(c for group in OPTIONAL_GROUPS for c in group)
+#: Largest radius or lever of a tool point [m] (a tool length).
+MAX_TOOL_POINT = 1.0
 #: Largest probed-points or mismatches file read [bytes].
 MAX_FILE_BYTES = 16 * 1024 * 1024
 _SLOT = re.compile(r"^(?P<pattern>.+?)(?P<slot>[RUC])$")
@@ -176,10 +180,11 @@ class MismatchEvaluation:
         return out
 
 
-def _cell(row: Mapping[str, str], column: str, file: str, line: int) -> str:
+def _cell(row: Mapping[str, str], column: str, file: str, line: int,
+          valid: str = "a value in every required column") -> str:
     value = (row.get(column) or "").strip()
     if not value:
-        raise ProbeFileError(file, line, f"empty {column!r}", "a value in every required column")
+        raise ProbeFileError(file, line, f"empty {column!r}", valid)
     return value
 
 
@@ -214,7 +219,8 @@ def _parse_row(row: Mapping[str, str], file: str, line: int) -> ProbedPoint:
 
 
 def _number_cell(row: Mapping[str, str], column: str, file: str, line: int) -> float:
-    text = _cell(row, column, file, line)
+    text = _cell(row, column, file, line, f"the plan's {column} in every row (the header has "
+                 "the column)")
     try:
         value = float(text)
     except ValueError:
@@ -227,17 +233,23 @@ def _number_cell(row: Mapping[str, str], column: str, file: str, line: int) -> f
 
 def _tool_columns(row: Mapping[str, str], file: str, line: int
                   ) -> tuple[tuple[float, float, float] | None, float | None, float | None]:
-    """The optional ``nx, ny, nz, radius, lever`` of a row (all or none)."""
-    present = [c for c in OPTIONAL_COLUMNS if c in row and row[c] is not None]
-    if not present:
-        return None, None, None
-    n = tuple(_number_cell(row, c, file, line) for c in ("nx", "ny", "nz"))
-    radius, lever = (_number_cell(row, c, file, line) / MM_PER_M for c in ("radius", "lever"))
-    if abs(math.hypot(*n) - 1.0) > 1e-6 or radius < 0 or lever < 0:
-        raise ProbeFileError(file, line, f"normal {n}, radius {radius * MM_PER_M:g}, lever "
-                             f"{lever * MM_PER_M:g}", "a unit normal and a radius and lever "
-                             ">= 0 [mm], as the probing plan gives them")
-    return (n[0], n[1], n[2]), radius, lever
+    """The optional normal (``nx, ny, nz``) and tool point (``radius, lever``) of a row; each
+    group is read when the header has it (:func:`parse_probed_points` checks the groups)."""
+    normal = radius = lever = None
+    if "nx" in row:
+        n = tuple(_number_cell(row, c, file, line) for c in ("nx", "ny", "nz"))
+        if abs(math.hypot(*n) - 1.0) > 1e-6:
+            raise ProbeFileError(file, line, f"normal {n}", "a unit normal, as the probing "
+                                 "plan gives it")
+        normal = (n[0], n[1], n[2])
+    if "radius" in row:
+        radius, lever = (_number_cell(row, c, file, line) / MM_PER_M
+                         for c in ("radius", "lever"))
+        if not (0.0 <= radius <= MAX_TOOL_POINT and 0.0 <= lever <= MAX_TOOL_POINT):
+            raise ProbeFileError(file, line, f"radius {radius * MM_PER_M:g}, lever "
+                                 f"{lever * MM_PER_M:g}", f"a radius and lever in [0, "
+                                 f"{MAX_TOOL_POINT * MM_PER_M:g}] mm, as the plan gives them")
+    return normal, radius, lever
 
 
 def read_text(path: str | os.PathLike[str], what: str) -> str:
@@ -296,12 +308,16 @@ def parse_probed_points(text: str, file: str = "<string>") -> tuple[ProbedPoint,
     if missing:
         raise ProbeFileError(file, 1, f"missing column(s) {', '.join(missing)}",
                              "a header with " + ", ".join(REQUIRED_COLUMNS))
-    optional = [c for c in OPTIONAL_COLUMNS if c in header]
-    if optional and len(optional) != len(OPTIONAL_COLUMNS):
-        absent = [c for c in OPTIONAL_COLUMNS if c not in header]
-        raise ProbeFileError(file, 1, f"column(s) {', '.join(optional)} without "
-                             f"{', '.join(absent)}", "all of " + ", ".join(OPTIONAL_COLUMNS)
-                             + " (as the probing plan has them) or none")
+    for group in OPTIONAL_GROUPS:
+        optional = [c for c in group if c in header]
+        if optional and len(optional) != len(group):
+            absent = [c for c in group if c not in header]
+            raise ProbeFileError(file, 1, f"column(s) {', '.join(optional)} without "
+                                 f"{', '.join(absent)}", "all of " + ", ".join(group)
+                                 + " (as the probing plan has them) or none")
+    if "radius" in header and "nx" not in header:
+        raise ProbeFileError(file, 1, "columns radius, lever without nx, ny, nz",
+                             "the normal with the tool point, as the probing plan has them")
     reader.fieldnames = header
     points = []
     seen: dict[tuple[str, str, int, str], int] = {}
@@ -336,7 +352,17 @@ def _slot_mismatch(points: Sequence[ProbedPoint], pattern: Pattern, file: str
         means.append(np.mean(np.array(mine), axis=0))
     second = [p for p in points if p.half == 2]
     normal = radius = lever = None
-    if all(p.normal is not None for p in second):
+    for half in (1, 2):
+        mine = [p for p in points if p.half == half and p.radius is not None]
+        for p in mine[1:]:
+            if abs(p.radius - mine[0].radius) > 1e-9 or abs(p.lever - mine[0].lever) > 1e-9:
+                raise ProbeFileError(
+                    file, p.line, f"slot {first.pattern}{first.slot} half {half} "
+                    f"{first.surface}: radius/lever {p.radius * MM_PER_M:g}/"
+                    f"{p.lever * MM_PER_M:g} mm, line {mine[0].line} has "
+                    f"{mine[0].radius * MM_PER_M:g}/{mine[0].lever * MM_PER_M:g}",
+                    "one tool point per half and surface, as the plan gives it")
+    if all(p.normal is not None and p.radius is not None for p in second):
         normal = tuple(float(v) for v in np.mean([p.normal for p in second], axis=0))
         radius = float(np.mean([p.radius for p in second]))
         lever = float(np.mean([p.lever for p in second]))
@@ -511,7 +537,8 @@ def plot_evaluation(evaluation: MismatchEvaluation, path: str | os.PathLike[str]
         files.open_binary(path).write(data)
 
 
-__all__ = ["MAX_FILE_BYTES", "OPTIONAL_COLUMNS", "REQUIRED_COLUMNS", "SURFACES",
+__all__ = ["MAX_FILE_BYTES", "MAX_TOOL_POINT", "OPTIONAL_COLUMNS", "OPTIONAL_GROUPS",
+           "REQUIRED_COLUMNS", "SURFACES",
            "MismatchEvaluation", "PatternResult", "ProbedPoint", "SlotMismatch",
            "evaluate_mismatches", "format_evaluation", "parse_probed_points", "plot_evaluation",
            "read_mismatches", "read_probed_points", "read_text"]

@@ -28,10 +28,12 @@ with the machine Y-axis motion", §4.5) cut a flank surface with the tool's side
 figures of these cuts (Fig. 4-5) are not in its text, so this is machtool's design, chosen so
 that the halves are cut under the same conditions and the probe measures a step of one surface:
 
-- The flank surface is the plane through ``w − r n̂`` with outward normal ``n̂ = −î`` (for the
-  thesis's indexations B−90/C0 the workpiece's +z: the top of a land); ``w`` is on the tool
-  axis. The land is a strip of stock ``flank_width`` wide along the tool axis ``k̂`` (free at both
-  ends: the halves' tools come from opposite ends) and ``flank_depth`` (1 mm, §4.5) high.
+- The flank surface is the plane through ``w − r n̂`` with outward normal ``n̂ = ±î``, the sign
+  that makes it face up the workpiece's z (:func:`land_side`; for the thesis's indexations
+  B−90/C0, ``î`` itself is the workpiece's +z: the top of a land); ``w`` is on the tool axis.
+  The land is a strip of stock ``flank_width`` wide along the tool axis ``k̂`` (free at both
+  ends: the halves' tools come from opposite ends) and ``flank_depth`` (1 mm, §4.5) high; the
+  tool's flutes (``flute_length``) must span it.
 - Both halves' tools span the whole land: each tip lies :func:`flank_lever` (half the width plus
   ``flank_margin``) beyond the land's centre line, on the far side from its spindle. The halves
   meet along ``ĵ`` at ``w``, as the halves of a slot do; the probed points lie on the land's
@@ -139,6 +141,10 @@ class SlotOptions:
         flank_width: Width of a flank pattern's land along the tool axis [m]; the tool's flutes
             must cover it plus ``flank_margin``.
         flank_margin: How far each flank tool's tip passes the land's edge [m].
+        flute_length: Cutting length of the flank mill [m]: the land and the margin must fit
+            on it (``flank_width + flank_margin <= flute_length``), and the tool length must
+            exceed it. The thesis does not give it; 25.4 mm is a common flute for a 9.525 mm
+            (3/8 in) mill.
     """
 
     length: float = 0.030
@@ -158,11 +164,12 @@ class SlotOptions:
     flank_depth: float = 0.001
     flank_width: float = 0.010
     flank_margin: float = 0.001
+    flute_length: float = 0.0254
 
     def __post_init__(self) -> None:
         for name in ("length", "depth", "spacing", "tool_diameter", "clearance", "safe_height",
                      "feed", "excluded", "probe_pitch", "stylus_radius", "spindle",
-                     "flank_depth", "flank_width", "flank_margin") + (
+                     "flank_depth", "flank_width", "flank_margin", "flute_length") + (
                          ("part_radius",) if self.part_radius is not None else ()):
             value = getattr(self, name)
             if not isinstance(value, (int, float)) or not np.isfinite(value) or value <= 0:
@@ -192,6 +199,11 @@ class SlotOptions:
             raise InvalidOptionError(
                 "flank_width", self.flank_width, f"more than 2 × the stylus radius = "
                 f"{2 * self.stylus_radius * MM_PER_M:g} mm, so that the stylus touches the land")
+        if self.flank_width + self.flank_margin > self.flute_length:
+            raise InvalidOptionError(
+                "flank_width", self.flank_width, f"at most the flute length "
+                f"{self.flute_length * MM_PER_M:g} mm − the margin "
+                f"{self.flank_margin * MM_PER_M:g} mm: the tool's side spans the whole land")
         if self.flank_depth >= self.tool_diameter / 2:
             raise InvalidOptionError(
                 "flank_depth", self.flank_depth, f"less than the tool radius "
@@ -290,18 +302,18 @@ def _flank_half(machine: Machine, placed: PlacedPattern, centre: np.ndarray, fra
     (module docstring).
 
     The tool tip is :func:`flank_lever` beyond ``centre`` along ``−k`` (this half's tool axis);
-    half 1 cuts the ``−ĵ`` side of the meeting point, half 2 the ``+ĵ`` side, each in the climb
-    direction ``n̂ × k`` for M3, from whichever end that makes first.
+    each half is cut in the climb direction ``n̂ × k`` for M3 on its own side of the meeting
+    point (:func:`_flank_side`), from whichever end that makes first.
     """
-    i, j = frame[:, 0], frame[:, 1]
-    n = -i
+    j = frame[:, 1]
+    n = land_side(frame) * frame[:, 0]
     k = _frame(machine, placed, rotary)[:, 2]
     feed = np.cross(n, k)
     if abs(float(feed @ j)) < 1.0 - 1e-9:
         raise PatternDefinitionError(
             placed.pattern.name, "the halves' tool axes are neither parallel nor opposite",
             "a flank pattern whose halves' tool axes are parallel or opposite")
-    far = centre + (-0.5 if half == 1 else 0.5) * options.length * j
+    far = centre + _flank_side(frame, half) * 0.5 * options.length * j
     start, end = (far, centre) if float(feed @ (centre - far)) > 0 else (centre, far)
     tip = -flank_lever(options) * k
     lift = (options.flank_depth + options.clearance) * n
@@ -312,6 +324,27 @@ def _flank_half(machine: Machine, placed: PlacedPattern, centre: np.ndarray, fra
     cut = "CUT TO THE MEETING POINT" if end is centre else "CUT FROM THE MEETING POINT"
     return [Move(Q[0], True, f"{label} HALF {half}: APPROACH"),
             Move(Q[1], False, "PLUNGE"), Move(Q[2], False, cut), Move(Q[3], False, "RETRACT")]
+
+
+def _flank_side(frame: np.ndarray, half: int) -> float:
+    """The side of the meeting point along ĵ (±1) a flank half cuts: half 1 the side from which
+    its climb feed ``n̂ × k̂`` runs towards the meeting point, half 2 the other (so that U's and
+    C's halves, whose tool axes are opposite, are both cut towards it)."""
+    n = land_side(frame) * frame[:, 0]
+    first = -float(np.sign(np.cross(n, frame[:, 2]) @ frame[:, 1]))
+    return first if half == 1 else -first
+
+
+def land_side(frame: np.ndarray) -> float:
+    """Which way a flank land faces: ``n̂ = s î`` with ``s = ±1`` making ``n̂`` point up the
+    workpiece's z (the top of a land on a part standing on the table); ``−1`` when ``î`` is
+    horizontal.
+
+    Args:
+        frame: Columns î, ĵ, k̂ of the pattern's feature frame in W.
+    """
+    z = float(frame[2, 0])
+    return 1.0 if z > 1e-9 else -1.0
 
 
 def _slot_centre(machine: Machine, placed: PlacedPattern, offset: float,
@@ -430,7 +463,8 @@ def _probe_rows(machine: Machine, placed: PlacedPattern, options: SlotOptions
     R = pattern.feature_rotation()
     r = 0.5 * options.tool_diameter
     if pattern.process is Process.FLANK:  # the land's centre line, r below the tool axis
-        surfaces = [("flank", r * i, -R[0], (r, flank_lever(options)))]
+        side = land_side(frame)
+        surfaces = [("flank", -side * r * i, side * R[0], (r, flank_lever(options)))]
     else:
         surfaces = [("bottom", np.zeros(3), R[2], (0.0, 0.0))]
     if options.probe_walls and pattern.process is Process.END_MILL_SLOT:
@@ -439,9 +473,11 @@ def _probe_rows(machine: Machine, placed: PlacedPattern, options: SlotOptions
         surfaces.append(("wall", r * i + lever * k, -R[0], (r, lever)))
     linear = [machine.axis_names.index(a) for a in ("X", "Y", "Z")]
     labels, points, normals, tools = [], [], [], []
+    sides = ((1, _flank_side(frame, 1)), (2, _flank_side(frame, 2))) \
+        if pattern.process is Process.FLANK else ((1, -1.0), (2, 1.0))
     for slot, offset in SLOTS:
         centre = _slot_centre(machine, placed, offset, options)
-        for half, sign in ((1, -1.0), (2, 1.0)):
+        for half, sign in sides:
             for name, shift, normal, tool in surfaces:
                 for n, distance in enumerate((options.excluded,
                                               options.excluded + options.probe_pitch), 1):
@@ -473,17 +509,17 @@ def build_test_part(machines: Machine | MachineSet, placed: Sequence[PlacedPatte
         PatternDefinitionError: For an end-mill pattern whose halves do not share the tool
             axis, a flank pattern whose halves' axes are neither parallel nor opposite, or a
             thesis pattern on a machine whose rotary axes are not B and C.
-        InvalidOptionError: For inconsistent options, a flank tool not longer than
-            :func:`flank_lever`, or slots of two patterns that overlap.
+        InvalidOptionError: For inconsistent options, a flank tool not longer than its
+            flutes, or slots of two patterns that overlap.
     """
     options = options or SlotOptions()
     if not placed:
         raise InvalidOptionError("placed", "()", "one or more placed patterns")
     for p in placed:
-        if p.pattern.process is Process.FLANK and p.tool_length <= flank_lever(options):
+        if p.pattern.process is Process.FLANK and p.tool_length <= options.flute_length:
             raise InvalidOptionError(
-                "flank_width", options.flank_width, f"a land narrower than twice the tool "
-                f"length {p.tool_length * MM_PER_M:g} mm of pattern {p.pattern.name}")
+                "flute_length", options.flute_length, f"less than the tool length "
+                f"{p.tool_length * MM_PER_M:g} mm of pattern {p.pattern.name}")
         check_rotary_axes(machine_for(machines, p.tool_length), p.pattern)
     check_separate_slots(placed, options)
     lengths = sorted({p.tool_length for p in placed})
@@ -592,4 +628,5 @@ def write_test_part(machines: MachineSet, placed: Sequence[PlacedPattern],
 
 
 __all__ = ["PLAN_COLUMNS", "SLOTS", "SlotOptions", "TestPart", "TestPartFiles",
-           "build_test_part", "flank_lever", "measured_placement", "write_test_part"]
+           "build_test_part", "flank_lever", "land_side", "measured_placement",
+           "write_test_part"]
