@@ -155,76 +155,177 @@ def compensate(
         applied).
     """
     Q0 = np.atleast_2d(np.asarray(targets, dtype=float))
-    n = Q0.shape[0]
     if dcl is None:
         dcl = machine.desired_cutter_locations(Q0)
-    if n > _BLOCK:
-        # Blocks of a few thousand points keep the iteration's stacks in cache (~15 % faster
-        # than one pass over a 20,000-point chunk).
-        parts = [compensate(machine, Q0[a:a + _BLOCK], tolerance_length=tolerance_length,
-                            tolerance_angle=tolerance_angle, max_iterations=max_iterations,
-                            jacobian_updates=jacobian_updates,
-                            dcl=dcl.chunk(a, min(a + _BLOCK, n)))
-                 for a in range(0, n, _BLOCK)]
-        return CompensationResult(*(np.concatenate([getattr(r, f.name) for r in parts])
-                                    for f in fields(CompensationResult)))
+    if Q0.shape[0] > _BLOCK:
+        return _compensate_in_blocks(machine, Q0, dcl, tolerance_length=tolerance_length,
+                                     tolerance_angle=tolerance_angle,
+                                     max_iterations=max_iterations,
+                                     jacobian_updates=jacobian_updates)
     if jacobian_updates is None:
         jacobian_updates = max_iterations + 1
-    tolerance = np.where(machine.rotary, tolerance_angle, tolerance_length)
-    check_below = min(tolerance_length, tolerance_angle)
-    Q = Q0.copy()
-    iterations = np.zeros(n, dtype=int)
-    converged = np.zeros(n, dtype=bool)
-    last = np.zeros(n)
-    stale = np.zeros(n, dtype=bool)  # a check failed: the next evaluation needs a Jacobian
-    before = np.empty((n, 6))
-    after = np.empty((n, 6))
-    factor = np.empty((machine.n_axes, machine.n_axes, n))
-    jacobian = np.empty((6, machine.n_axes, n))
-    active = np.arange(n)
+    state = _GaussNewton(machine, Q0, dcl, tolerance_length, tolerance_angle)
     for iteration in range(max_iterations + 1):
-        if active.size == 0:
+        if state.active.size == 0:
             break
-        everyone = active.size == n
-        sub = dcl if everyone else dcl.chunk_indices(active)
         frozen = iteration >= jacobian_updates
-        # Convergence check with the last Jacobian (see the docstring): only when the
-        # proposal can change by less than the tolerance, ~|Δq| |τ|.
-        check = not frozen and iteration > 0 and not stale[active].any() and bool(np.all(
-            last[active] * np.max(np.abs(after[active]), axis=1) < check_below))
-        if not frozen and not check:
-            stale[active] = False
-            twist, J = machine.twists_and_jacobians_cm(Q if everyone else Q[active], dcl=sub)
-            L = _cholesky(_normal_matrix(J))
-            Jact = J
-            if everyone:  # no scatter into the stacks (a strided copy of 55 values a point)
-                jacobian, factor = J, L
-            else:
-                jacobian[:, :, active] = J
-                factor[:, :, active] = L
-        else:
-            twist = machine.twists(Q if everyone else Q[active], dcl=sub)
-            L = factor if everyone else factor[:, :, active]
-            Jact = jacobian if everyone else jacobian[:, :, active]
-        if iteration == 0:
-            before[active] = twist
-        after[active] = twist
-        step = -_cholesky_solve(L, _transpose_times(Jact, twist)).T
-        done = np.all(np.abs(step) < tolerance, axis=1)
-        converged[active[done]] = True
-        moving = active[~done]
-        last[moving] = np.max(np.abs(step[~done]), axis=1)
+        check = not frozen and state.can_check(iteration)
+        twist, L, J = state.evaluate(fresh=not frozen and not check)
+        step, done = state.propose(twist, L, J, first=iteration == 0)
         if check:  # not converged after all: evaluate the Jacobian again, no update
-            stale[moving] = True
-            active = moving
-            continue
-        if iteration == max_iterations:
-            break
-        Q[moving] += step[~done]
-        iterations[moving] += 1
-        active = moving
-    return CompensationResult(Q0, Q, before, after, iterations, converged, last, np.zeros(n),
-                              np.zeros(n, dtype=bool))
+            state.stale[state.active[~done]] = True
+        elif iteration < max_iterations:
+            state.advance(step, done)
+        state.active = state.active[~done]
+    return state.result()
+
+
+def _compensate_in_blocks(machine: Machine, Q0: np.ndarray, dcl: DesiredCutterLocations, *,
+                          tolerance_length: float, tolerance_angle: float, max_iterations: int,
+                          jacobian_updates: int | None) -> CompensationResult:
+    """:func:`compensate` of more than :data:`_BLOCK` points, block by block.
+
+    Blocks of a few thousand points keep the iteration's stacks in cache (~15 % faster than one
+    pass over a 20,000-point chunk).
+
+    Args:
+        machine: The actual machine.
+        Q0: Original axis commands [m, rad], (N, n_axes).
+        dcl: Their desired cutter locations.
+        tolerance_length: Convergence tolerance of linear-axis updates [m].
+        tolerance_angle: Convergence tolerance of rotary-axis updates [rad].
+        max_iterations: Iteration cap.
+        jacobian_updates: Iterations that re-evaluate the Jacobian, None for every one.
+
+    Returns:
+        The blocks' results, concatenated in order.
+    """
+    n = Q0.shape[0]
+    parts = [compensate(machine, Q0[a:a + _BLOCK], tolerance_length=tolerance_length,
+                        tolerance_angle=tolerance_angle, max_iterations=max_iterations,
+                        jacobian_updates=jacobian_updates, dcl=dcl.chunk(a, min(a + _BLOCK, n)))
+             for a in range(0, n, _BLOCK)]
+    return CompensationResult(*(np.concatenate([getattr(r, f.name) for r in parts])
+                                for f in fields(CompensationResult)))
+
+
+class _GaussNewton:
+    """The iteration of :func:`compensate` over N points (at most :data:`_BLOCK`).
+
+    Attributes:
+        machine: The actual machine.
+        dcl: The points' desired cutter locations.
+        tolerance: Convergence tolerance per axis, [m] for linear and [rad] for rotary axes,
+            (n_axes,).
+        check_below: The smaller tolerance: a convergence check with the last Jacobian is made
+            when ``|Δq| |τ|`` is below it at every point (see :func:`compensate`).
+        Q0: Original axis commands [m, rad], (N, n_axes).
+        Q: Current axis commands [m, rad], (N, n_axes).
+        iterations: Updates applied per point, (N,).
+        converged: Whether the point's proposed update was below the tolerance, (N,).
+        last: Largest |component| of the point's last update (or proposal) [m or rad], (N,).
+        stale: A check failed: the point's next evaluation needs a Jacobian, (N,).
+        before: Twist at the original commands [m, rad], (N, 6).
+        after: Twist at the current commands [m, rad], (N, 6).
+        factor: Cholesky factors of ``JᵀJ`` at the last Jacobian, (n_axes, n_axes, N).
+        jacobian: Last Jacobian, component-major, (6, n_axes, N).
+        active: Indices of the points still iterated.
+    """
+
+    def __init__(self, machine: Machine, Q0: np.ndarray, dcl: DesiredCutterLocations,
+                 tolerance_length: float, tolerance_angle: float) -> None:
+        n = Q0.shape[0]
+        self.machine = machine
+        self.dcl = dcl
+        self.tolerance = np.where(machine.rotary, tolerance_angle, tolerance_length)
+        self.check_below = min(tolerance_length, tolerance_angle)
+        self.Q0 = Q0
+        self.Q = Q0.copy()
+        self.iterations = np.zeros(n, dtype=int)
+        self.converged = np.zeros(n, dtype=bool)
+        self.last = np.zeros(n)
+        self.stale = np.zeros(n, dtype=bool)
+        self.before = np.empty((n, 6))
+        self.after = np.empty((n, 6))
+        self.factor = np.empty((machine.n_axes, machine.n_axes, n))
+        self.jacobian = np.empty((6, machine.n_axes, n))
+        self.active = np.arange(n)
+
+    def can_check(self, iteration: int) -> bool:
+        """Whether the convergence check can use the last Jacobian (see :func:`compensate`):
+        only when the proposal can change by less than the tolerance, ~``|Δq| |τ|``, at every
+        active point, none of which failed a check before."""
+        active = self.active
+        return iteration > 0 and not self.stale[active].any() and bool(np.all(
+            self.last[active] * np.max(np.abs(self.after[active]), axis=1) < self.check_below))
+
+    def evaluate(self, *, fresh: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Twists of the active points, with a fresh Jacobian or the last one.
+
+        Args:
+            fresh: Evaluate (and keep) the Jacobian and its factors; else reuse the last ones.
+
+        Returns:
+            ``(twist, L, J)``: twists [m, rad], (A, 6); Cholesky factors of ``JᵀJ``,
+            (n_axes, n_axes, A); Jacobians, component-major, (6, n_axes, A).
+        """
+        active = self.active
+        everyone = active.size == self.Q.shape[0]
+        Q = self.Q if everyone else self.Q[active]
+        sub = self.dcl if everyone else self.dcl.chunk_indices(active)
+        if not fresh:
+            twist = self.machine.twists(Q, dcl=sub)
+            if everyone:
+                return twist, self.factor, self.jacobian
+            return twist, self.factor[:, :, active], self.jacobian[:, :, active]
+        self.stale[active] = False
+        twist, J = self.machine.twists_and_jacobians_cm(Q, dcl=sub)
+        L = _cholesky(_normal_matrix(J))
+        if everyone:  # no scatter into the stacks (a strided copy of 55 values a point)
+            self.jacobian, self.factor = J, L
+        else:
+            self.jacobian[:, :, active] = J
+            self.factor[:, :, active] = L
+        return twist, L, J
+
+    def propose(self, twist: np.ndarray, L: np.ndarray, J: np.ndarray, *, first: bool
+                ) -> tuple[np.ndarray, np.ndarray]:
+        """Record the active points' twists and propose their updates ``−J⁺ τv``.
+
+        Points whose proposal is below the tolerance have converged; the others' ``last`` is
+        their proposal's largest component.
+
+        Args:
+            twist: Twists of the active points [m, rad], (A, 6).
+            L: Cholesky factors of ``JᵀJ``, (n_axes, n_axes, A).
+            J: Jacobians, component-major, (6, n_axes, A).
+            first: The twists are at the original commands (also ``before``).
+
+        Returns:
+            ``(step, done)``: the proposed updates [m, rad], (A, n_axes), and whether each is
+            below the tolerance, (A,).
+        """
+        active = self.active
+        if first:
+            self.before[active] = twist
+        self.after[active] = twist
+        step = -_cholesky_solve(L, _transpose_times(J, twist)).T
+        done = np.all(np.abs(step) < self.tolerance, axis=1)
+        self.converged[active[done]] = True
+        self.last[active[~done]] = np.max(np.abs(step[~done]), axis=1)
+        return step, done
+
+    def advance(self, step: np.ndarray, done: np.ndarray) -> None:
+        """Apply the proposed updates [m, rad], (A, n_axes), of the active points not ``done``."""
+        moving = self.active[~done]
+        self.Q[moving] += step[~done]
+        self.iterations[moving] += 1
+
+    def result(self) -> CompensationResult:
+        """The corrected commands and their diagnostics (never damped, never constrained)."""
+        n = self.Q.shape[0]
+        return CompensationResult(self.Q0, self.Q, self.before, self.after, self.iterations,
+                                  self.converged, self.last, np.zeros(n), np.zeros(n, dtype=bool))
 
 
 @dataclass(frozen=True)
