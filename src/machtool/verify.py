@@ -25,7 +25,7 @@ import difflib
 import math
 import os
 import warnings
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 
 import numpy as np
@@ -34,6 +34,7 @@ from qpsolvers.warnings import SparseConversionWarning
 
 from machtool.compensation import split_residual
 from machtool.compensation.damping import DEFAULT_THRESHOLD
+from machtool.compensation.relevance import Relevance
 from machtool.ephemeral import (
     EphemeralOptions,
     KnownAxes,
@@ -43,6 +44,7 @@ from machtool.ephemeral import (
 )
 from machtool.exceptions import CompensationError, ProgramMismatchError
 from machtool.gcode import BlockKind, FeedMode, ProgramReader
+from machtool.machine import Machine
 from machtool.units import MM_PER_M
 
 
@@ -505,9 +507,59 @@ def verify_program(
     rotary = compensator.rotary
     original_program = _read_program(Path(original), options, axes, rotary)
     compensated_program = _read_program(Path(compensated), options, axes, rotary)
-    P, p_lines, p_tools = original_program.points, original_program.lines, original_program.tools
-    C, c_lines, c_inch = (compensated_program.points, compensated_program.lines,
-                          compensated_program.inch)
+    matching = _match_points(original_program, compensated_program, original, compensated,
+                             rotary, match_length=match_length, match_angle=match_angle)
+    residuals = _Residuals.empty(len(compensated_program.points))
+    tool_keys = [original_program.tools[t] for t in matching.target]
+    for tool in set(tool_keys):
+        mask = np.array([t == tool for t in tool_keys])
+        _tool_residuals(machines.get(tool), compensator, options, original_program,
+                        compensated_program, matching, mask, residuals, lever=lever,
+                        relevance=relevance, threshold=threshold)
+    target = matching.target
+    return VerificationResult(
+        compensated_program.lines, original_program.lines[target], matching.inserted,
+        residuals.before, residuals.residual, residuals.compensable, residuals.uncompensable,
+        _unchanged(original_program, compensated_program, matching), residuals.beyond,
+        pose_known=original_program.known[target],
+        resolution=_resolution(options, rotary, compensated_program.inch),
+        feed_changes=_feed_changes(original_program, compensated_program, target,
+                                   _feed_unit(options)),
+        line_changes=_line_changes(original_program.others, compensated_program.others))
+
+
+@dataclass(frozen=True)
+class _Matching:
+    """Which original point each compensated point is, or ends the segment of.
+
+    Attributes:
+        matched: Original point index of a compensated point that matches one, else −1, (M,).
+        segment: Original point index ending the segment of an inserted point, else −1, (M,).
+        inserted: Whether the compensated point is an inserted one, (M,).
+        target: ``segment`` where inserted, else ``matched``, (M,).
+    """
+
+    matched: np.ndarray
+    segment: np.ndarray
+    inserted: np.ndarray
+    target: np.ndarray
+
+
+def _match_points(original: _Program, compensated: _Program,
+                  original_path: str | os.PathLike[str],
+                  compensated_path: str | os.PathLike[str], rotary: np.ndarray, *,
+                  match_length: float, match_angle: float) -> _Matching:
+    """Match the compensated program's motion points to the original's, in order.
+
+    A compensated point within ``match_length`` [mm] (linear axes) and ``match_angle`` [deg]
+    (rotary axes) of the next original point is that point's; the points before it are
+    intermediate points of the segment ending there.
+
+    Raises:
+        ProgramMismatchError: For a compensated point after the last original one, or an
+            original point without a counterpart (naming the first such line).
+    """
+    P, C = original.points, compensated.points
     scale = np.where(rotary, match_angle, match_length)
     matched = np.full(len(C), -1)   # original point index of a matched point
     segment = np.full(len(C), -1)   # original point index ending the segment of an inserted one
@@ -515,7 +567,7 @@ def verify_program(
     for j in range(len(C)):
         if i >= len(P):
             raise ProgramMismatchError(
-                str(compensated), int(c_lines[j]), compensated_program.texts[j],
+                str(compensated_path), int(compensated.lines[j]), compensated.texts[j],
                 "a motion line the original program does not have (every original motion "
                 "point is matched before it)")
         if np.all(np.abs(C[j] - P[i]) <= scale):
@@ -524,63 +576,142 @@ def verify_program(
         else:
             segment[j] = i
     if i != len(P):
+        c_lines = compensated.lines
         last = f"line {int(c_lines[-1])}" if len(c_lines) else "no motion line"
         raise ProgramMismatchError(
-            str(original), int(p_lines[i]), original_program.texts[i],
+            str(original_path), int(original.lines[i]), original.texts[i],
             f"this motion line and {len(P) - i - 1} after it have no counterpart in "
-            f"{compensated} (matched up to its {last}; a compensated point matches within "
+            f"{compensated_path} (matched up to its {last}; a compensated point matches within "
             f"{match_length:g} mm / {match_angle:g} deg)")
     inserted = segment >= 0
-    target = np.where(inserted, segment, matched)
-    original_lines = p_lines[target]
-    starts = np.vstack((P[:1], P[:-1]))  # start of the segment ending at each original point
-    before = np.empty((len(C), 6))
-    residual = np.empty((len(C), 6))
-    compensable = np.empty((len(C), 6))
-    uncompensable = np.empty((len(C), 6))
-    beyond = np.empty((len(C), 6))
-    tool_keys = [p_tools[t] for t in target]
-    for tool in set(tool_keys):
-        mask = np.array([t == tool for t in tool_keys])
-        machine = machines.get(tool)
-        Qc = compensator.axes_of(machine, C[mask])
-        index = np.flatnonzero(mask)
-        targets = np.empty_like(C[mask])
-        tangents = np.zeros((len(index), 6))
-        ends = matched[index] >= 0
-        targets[ends] = P[matched[index[ends]]]
-        if np.any(~ends):
-            ins = index[~ends]
-            targets[~ends], tangents[~ends] = _best_on_path(
-                machine, compensator, Qc[~ends], starts[segment[ins]], P[segment[ins]], lever)
-        Q0 = compensator.axes_of(machine, targets)
-        try:
-            selector = None if relevance.is_everything else relevance.selectors(
-                machine.desired_cutter_locations(Q0))
-        except CompensationError as error:  # an undefined feature frame, at a point
-            if error.point is None:
-                raise
-            raise CompensationError(int(c_lines[index[error.point]]), error.reason,
-                                    error.valid) from None
-        before[mask] = _selected(selector, machine.twists(Q0))
-        residual[mask] = _selected(selector, machine.twists(Qc, targets=Q0))
-        compensable[mask], uncompensable[mask] = split_residual(
-            machine, Qc, residual[mask], Q0, projection=selector,
-            threshold=0.0 if selector is None else threshold)
-        half = _half_units(options, rotary, c_inch[mask])
-        beyond[mask] = _beyond_resolution(machine, compensator, C[mask], Q0,
-                                          compensable[mask], half, tangents, selector)
+    return _Matching(matched, segment, inserted, np.where(inserted, segment, matched))
+
+
+@dataclass(frozen=True)
+class _Residuals:
+    """Twists of every compensated point [m, rad], (M, 6) each (see
+    :class:`VerificationResult`): ``before``, ``residual``, its ``compensable`` and
+    ``uncompensable`` parts, and the compensable part ``beyond`` the written resolution."""
+
+    before: np.ndarray
+    residual: np.ndarray
+    compensable: np.ndarray
+    uncompensable: np.ndarray
+    beyond: np.ndarray
+
+    @classmethod
+    def empty(cls, m: int) -> _Residuals:
+        """Uninitialised arrays for ``m`` points."""
+        return cls(*(np.empty((m, 6)) for _ in fields(cls)))
+
+
+def _tool_residuals(machine: Machine, compensator: PointCompensator, options: EphemeralOptions,
+                    original: _Program, compensated: _Program, matching: _Matching,
+                    mask: np.ndarray, out: _Residuals, *, lever: float, relevance: Relevance,
+                    threshold: float) -> None:
+    """Fill ``out`` at the compensated points ``mask`` (the points of one tool length).
+
+    Args:
+        machine: The actual machine with that tool length.
+        compensator: Maps program values to axes.
+        options: The reader and writer options of the programs.
+        original: The original program.
+        compensated: The compensated program.
+        matching: Its points' counterparts in the original (:func:`_match_points`).
+        mask: The points of this tool length, (M,).
+        out: The residuals of every point, filled at ``mask``.
+        lever: Characteristic length weighting angles against lengths [mm].
+        relevance: The judged components and their feature frame.
+        threshold: Singular values below which relevant directions are not judged.
+
+    Raises:
+        CompensationError: Where the feature frame is undefined (naming the compensated line).
+    """
+    C = compensated.points[mask]
+    index = np.flatnonzero(mask)
+    Qc = compensator.axes_of(machine, C)
+    targets, tangents = _targets(machine, compensator, original.points, Qc, matching, index,
+                                 lever)
+    Q0 = compensator.axes_of(machine, targets)
+    selector = _selector(machine, relevance, Q0, compensated.lines[index])
+    out.before[mask] = _selected(selector, machine.twists(Q0))
+    out.residual[mask] = _selected(selector, machine.twists(Qc, targets=Q0))
+    out.compensable[mask], out.uncompensable[mask] = split_residual(
+        machine, Qc, out.residual[mask], Q0, projection=selector,
+        threshold=0.0 if selector is None else threshold)
+    half = _half_units(options, compensator.rotary, compensated.inch[mask])
+    out.beyond[mask] = _beyond_resolution(machine, compensator, C, Q0, out.compensable[mask],
+                                          half, tangents, selector)
+
+
+def _targets(machine: Machine, compensator: PointCompensator, P: np.ndarray, Qc: np.ndarray,
+             matching: _Matching, index: np.ndarray, lever: float
+             ) -> tuple[np.ndarray, np.ndarray]:
+    """Targets of compensated points: the matched original point, or for an inserted point the
+    point of its segment that best explains its actual pose (:func:`_best_on_path`).
+
+    Args:
+        machine: The actual machine.
+        compensator: Maps program values to axes.
+        P: The original program's motion points [mm, deg], (N, n).
+        Qc: The compensated points' axis commands [m, rad], (K, n).
+        matching: The counterparts of the compensated points (:func:`_match_points`).
+        index: The compensated points' indices, (K,).
+        lever: Characteristic length weighting angles against lengths [mm].
+
+    Returns:
+        The targets [mm, deg], (K, n), and their residual's derivatives along the path
+        [m, rad], (K, 6) (zero for matched points).
+    """
+    targets = np.empty((len(index), P.shape[1]))
+    tangents = np.zeros((len(index), 6))
+    ends = matching.matched[index] >= 0
+    targets[ends] = P[matching.matched[index[ends]]]
+    if np.any(~ends):
+        segment = matching.segment[index[~ends]]
+        starts = np.vstack((P[:1], P[:-1]))  # start of the segment ending at each point
+        targets[~ends], tangents[~ends] = _best_on_path(
+            machine, compensator, Qc[~ends], starts[segment], P[segment], lever)
+    return targets, tangents
+
+
+def _selector(machine: Machine, relevance: Relevance, Q0: np.ndarray, lines: np.ndarray
+              ) -> np.ndarray | None:
+    """The relevant components' selectors at the targets ``Q0`` [m, rad], (K, n); None when
+    every component is relevant.
+
+    Raises:
+        CompensationError: Where the feature frame is undefined, naming the compensated line
+            of the point (``lines``, (K,)).
+    """
+    try:
+        return None if relevance.is_everything else relevance.selectors(
+            machine.desired_cutter_locations(Q0))
+    except CompensationError as error:  # an undefined feature frame, at a point
+        if error.point is None:
+            raise
+        raise CompensationError(int(lines[error.point]), error.reason, error.valid) from None
+
+
+def _unchanged(original: _Program, compensated: _Program, matching: _Matching) -> np.ndarray:
+    """Whether each compensated point is exactly its matched original point, (M,)."""
+    P, C, matched = original.points, compensated.points, matching.matched
     unchanged = np.zeros(len(C), dtype=bool)
     ends = matched >= 0
     unchanged[ends] = np.all(C[ends] == P[matched[ends]], axis=1)
-    half = _half_units(options, rotary, c_inch)
-    resolution = np.column_stack((
+    return unchanged
+
+
+def _resolution(options: EphemeralOptions, rotary: np.ndarray, inch: np.ndarray) -> np.ndarray:
+    """One unit of the last written digit of each point's linear and rotary words [m, rad],
+    (M, 2)."""
+    half = _half_units(options, rotary, inch)
+    return np.column_stack((
         2.0 * np.min(np.where(rotary, np.inf, half), axis=1, initial=np.inf) / MM_PER_M,
         np.radians(2.0 * np.min(np.where(rotary, half, np.inf), axis=1, initial=np.inf))))
+
+
+def _feed_unit(options: EphemeralOptions) -> float:
+    """One unit of the last written digit of F, in the reader's units (mm or inch decimals)."""
     writer = options.writer
-    feed_unit = max(10.0 ** -writer.length_decimals, 25.4 * 10.0 ** -writer.inch_decimals)
-    return VerificationResult(
-        c_lines, original_lines, inserted, before, residual, compensable, uncompensable,
-        unchanged, beyond, pose_known=original_program.known[target], resolution=resolution,
-        feed_changes=_feed_changes(original_program, compensated_program, target, feed_unit),
-        line_changes=_line_changes(original_program.others, compensated_program.others))
+    return max(10.0 ** -writer.length_decimals, 25.4 * 10.0 ** -writer.inch_decimals)
