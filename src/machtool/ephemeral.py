@@ -46,6 +46,7 @@ from collections.abc import Callable, Iterator, Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field, fields, replace
 from enum import Enum
+from functools import cached_property
 from itertools import chain
 from pathlib import Path
 from typing import IO
@@ -1019,6 +1020,55 @@ def _write_pieces(chunk: Sequence[Block | LineRun], big: _Oversized, writer: Pro
     flush()
 
 
+class _ChunkPoints:
+    """Where each motion block of a chunk finds its points in the chunk's output.
+
+    Attributes:
+        result: The chunk's compensated points (at least one).
+        bounds_array: Index of each motion block's first point, and the number of points
+            after the last block, (B + 1,).
+        bounds: ``bounds_array`` as a list.
+        has_feed: Whether a point has an F to write, (M,).
+        block_has_feed: Whether a motion block has any F to write, per block (a list).
+    """
+
+    def __init__(self, result: _ChunkOutput) -> None:
+        self.result = result
+        self.bounds_array = np.searchsorted(result.point_block,
+                                            np.arange(result.point_block[-1] + 2))
+        self.has_feed = ~np.isnan(result.feeds)
+        self.block_has_feed = (np.add.reduceat(self.has_feed, self.bounds_array[:-1]).tolist()
+                               if len(self.bounds_array) > 1 else [])
+        self.bounds = self.bounds_array.tolist()
+
+    @cached_property
+    def lists(self) -> tuple[list[list[float]], list[bool], list[float | None]]:
+        """The program values [mm, deg], inserted flags and feeds (None: no F) per point as
+        Python lists, converted once per chunk when a single block needs them: the loop over
+        blocks must stay in Python objects (a numpy call costs microseconds)."""
+        result = self.result
+        return (result.program.tolist(), result.inserted.tolist(),
+                [f if h else None for f, h in zip(result.feeds.tolist(), self.has_feed.tolist(),
+                                                   strict=True)])
+
+    def write_run(self, writer: ProgramWriter, run: LineRun, index: int) -> int:
+        """Write a run of lines whose first motion block is block ``index``; returns the index
+        of the block after it."""
+        k = len(run)
+        result = self.result
+        writer.motion_run(run, result.program, bounds=self.bounds_array[index:index + k + 1],
+                          feeds=result.feeds, inserted=result.inserted, digits=result.digits)
+        return index + k
+
+    def write_block(self, writer: ProgramWriter, block: Block, index: int) -> None:
+        """Write the motion block ``index`` with its compensated (and inserted) points."""
+        program, inserted, feeds = self.lists
+        lo, hi = self.bounds[index], self.bounds[index + 1]
+        writer.motion(block, program[lo:hi],
+                      feeds=feeds[lo:hi] if self.block_has_feed[index] else None,
+                      inserted=inserted[lo:hi])
+
+
 def _write_chunk(chunk: Sequence[Block | LineRun], result: _ChunkOutput | _Oversized | None,
                  writer: ProgramWriter, summary: EphemeralSummary, report: _Report | None,
                  compensator: PointCompensator, unknown: frozenset[int] = frozenset()) -> None:
@@ -1030,24 +1080,34 @@ def _write_chunk(chunk: Sequence[Block | LineRun], result: _ChunkOutput | _Overs
     if isinstance(result, _Oversized):
         _write_pieces(chunk, result, writer, summary, report, compensator, unknown)
         return
+    points = None
     if result is not None and len(result.point_block):
         _check_program_points(chunk, result, summary, compensator, unknown)
-        bounds_array = np.searchsorted(result.point_block,
-                                       np.arange(result.point_block[-1] + 2))
-        has_feed = ~np.isnan(result.feeds)
-        block_has_feed = (np.add.reduceat(has_feed, bounds_array[:-1]).tolist()
-                          if len(bounds_array) > 1 else [])
-        bounds = bounds_array.tolist()
-    lists = None
+        points = _ChunkPoints(result)
+    compensated_blocks = _write_blocks(chunk, points, writer, summary, unknown)
+    if result is None or not len(result.program):
+        return
+    _account_chunk(summary, result, compensated_blocks)
+    if report is not None:
+        _report_chunk(report, chunk, result, compensator, unknown)
+
+
+def _write_blocks(chunk: Sequence[Block | LineRun], points: _ChunkPoints | None,
+                  writer: ProgramWriter, summary: EphemeralSummary,
+                  unknown: frozenset[int]) -> int:
+    """Write a chunk's blocks in source order, counting them in ``summary``.
+
+    Motion blocks of unknown pose (``unknown``) are written unchanged and reported; the other
+    motion blocks get their compensated points (``points``); the rest is copied.
+
+    Returns:
+        The number of motion blocks written with compensated points.
+    """
     index = 0
     for block in chunk:
         if isinstance(block, LineRun):
-            k = len(block)
-            summary.blocks += k
-            writer.motion_run(block, result.program, bounds=bounds_array[index:index + k + 1],
-                              feeds=result.feeds, inserted=result.inserted,
-                              digits=result.digits)
-            index += k
+            summary.blocks += len(block)
+            index = points.write_run(writer, block, index)
             continue
         summary.blocks += 1
         if block.kind is BlockKind.MOTION and block.line in unknown:
@@ -1057,25 +1117,20 @@ def _write_chunk(chunk: Sequence[Block | LineRun], result: _ChunkOutput | _Overs
                 (block.line, "not compensated: the position of an axis the program has not "
                  "commanded yet is unknown"))
         elif block.kind is BlockKind.MOTION:
-            if lists is None:
-                # One conversion per chunk: this loop runs once per block and must stay in
-                # Python objects (a numpy call costs microseconds).
-                lists = (result.program.tolist(), result.inserted.tolist(),
-                         [f if h else None for f, h in zip(result.feeds.tolist(),
-                                                            has_feed.tolist(), strict=True)])
-            program, inserted, feeds = lists
-            lo, hi = bounds[index], bounds[index + 1]
-            writer.motion(block, program[lo:hi],
-                          feeds=feeds[lo:hi] if block_has_feed[index] else None,
-                          inserted=inserted[lo:hi])
+            points.write_block(writer, block, index)
             index += 1
         else:
             writer.copy(block)
             if block.kind is BlockKind.UNKNOWN:
                 summary.passthrough.append((block.line, block.reason or "unsupported"))
-    if result is None or not len(result.program):
-        return
-    summary.motion_blocks += index
+    return index
+
+
+def _account_chunk(summary: EphemeralSummary, result: _ChunkOutput,
+                   compensated_blocks: int) -> None:
+    """Add a written chunk's counts, maxima [m, rad], iterations and compensability to
+    ``summary``."""
+    summary.motion_blocks += compensated_blocks
     summary.points += len(result.program)
     summary.inserted += result.split_points
     summary.arc_points += int(np.count_nonzero(result.inserted)) - result.split_points
@@ -1090,23 +1145,28 @@ def _write_chunk(chunk: Sequence[Block | LineRun], result: _ChunkOutput | _Overs
         summary.compensability = result.compensability
     else:
         summary.compensability.merge(result.compensability)
-    if report is not None:
-        rotary = compensator.rotary
-        motion_lines = np.concatenate(
-            [b.lines if isinstance(b, LineRun) else np.array([b.line])
-             for b in chunk if b.kind is BlockKind.MOTION and
-             (isinstance(b, LineRun) or b.line not in unknown)])
-        detail = result.detail
-        report.lines.append(motion_lines[result.point_block])
-        report.inserted.append(result.inserted)
-        report.nominal.append(si_to_program(detail.nominal, rotary))
-        report.compensated.append(si_to_program(detail.compensated, rotary))
-        report.program_nominal.append(detail.nominal_program)
-        report.program_compensated.append(result.program)
-        report.before.append(detail.before)
-        report.after.append(detail.after)
-        report.iterations.append(detail.iterations)
-        report.assessments.append(detail.assessment)
+
+
+def _report_chunk(report: _Report, chunk: Sequence[Block | LineRun], result: _ChunkOutput,
+                  compensator: PointCompensator, unknown: frozenset[int]) -> None:
+    """Append a written chunk's per-point values to the report (axes in program units
+    [mm, deg])."""
+    rotary = compensator.rotary
+    motion_lines = np.concatenate(
+        [b.lines if isinstance(b, LineRun) else np.array([b.line])
+         for b in chunk if b.kind is BlockKind.MOTION and
+         (isinstance(b, LineRun) or b.line not in unknown)])
+    detail = result.detail
+    report.lines.append(motion_lines[result.point_block])
+    report.inserted.append(result.inserted)
+    report.nominal.append(si_to_program(detail.nominal, rotary))
+    report.compensated.append(si_to_program(detail.compensated, rotary))
+    report.program_nominal.append(detail.nominal_program)
+    report.program_compensated.append(result.program)
+    report.before.append(detail.before)
+    report.after.append(detail.after)
+    report.iterations.append(detail.iterations)
+    report.assessments.append(detail.assessment)
 
 
 def _counted_lines(stream: IO[str], progress: Callable[[int], object] | None
