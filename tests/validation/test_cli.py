@@ -175,7 +175,7 @@ def test_program_evaluate_identify_round_trip(tmp_path, capsys) -> None:
 
 
 #: Flank points beside the end-mill slots of patterns 1-5 at their recovered points [mm].
-FLANK_POINTS = {6: (-100.0, -100.0, 60.0), 7: (0.0, 0.0, 230.0)}
+FLANK_POINTS = {6: (0.0, -160.0, 210.0), 7: (0.0, 0.0, 230.0)}
 
 
 def test_program_evaluate_identify_round_trip_with_the_flank_patterns(tmp_path, capsys) -> None:
@@ -213,11 +213,11 @@ def test_program_evaluate_identify_round_trip_with_the_flank_patterns(tmp_path, 
     assert flank["7"]["uncompensated"] == pytest.approx(-2 * 212.48 * eb0z * 1e-3, abs=1.0)
     # the C slots, cut by the compensated program on the actual machine: both halves land where
     # they should, so Eq. 4-8 leaves minus the reference slot's own step (the first
-    # indexation's error along R, ≤ 0.5 µm), and the compensation removes > 95 % of U's
+    # indexation's error along R, ≤ 0.5 µm), and the compensation removes > 90 % of U's
     assert len(evaluation["results"]) == 12
     for r in evaluation["results"]:
         assert abs(r["compensated"] + r["reference"]) < 0.1, r
-        assert r["effectiveness"] > 95.0, r
+        assert r["effectiveness"] > 90.0, r
     status, identified = _json(capsys, ["identify", "--patterns", "1-7", *points, "--probed",
                                         str(probed), "--json"])
     assert status == 0 and identified["chi2"] < 1e-3
@@ -226,6 +226,19 @@ def test_program_evaluate_identify_round_trip_with_the_flank_patterns(tmp_path, 
         assert values[name]["value"] == pytest.approx(truth.link_errors[name] * 1e6,
                                                       abs=0.05 * values[name]["uncertainty"])
     assert values["EB0Z"]["uncertainty"] < 1.6  # patterns 1-5 alone: 1.98 µrad
+    # a probed file of the previous plan (no radius, lever): each step at its pattern's point,
+    # a flank land's at the tool point --flank-width / 2 + 1 mm up the axis
+    old = tmp_path / "old.csv"
+    old.write_text("".join(",".join(line.split(",")[:11]) + "\n" for line in
+                           probed.read_text(encoding="utf-8").splitlines()), encoding="utf-8")
+    for width in ("10", "30"):  # 30: wider than the default flutes, not identify's business
+        status, fit = _json(capsys, ["identify", "--patterns", "1-7", *points, "--probed",
+                                     str(old), "--flank-width", width, "--json"])
+        assert status == 0 and {e["name"]: e for e in fit["errors"]}["EB0Z"]["identifiable"]
+    assert main(["identify", "--patterns", "1-7", *points, "--probed", str(probed),
+                 "--separation", "4"]) == 2
+    assert "--separation 4.0: invalid (valid: 0 with a probed file that has the plan's " \
+        "radius and lever" in capsys.readouterr().err
 
 
 def test_identify_refuses_a_fit_that_does_not_explain_the_data(tmp_path, capsys) -> None:

@@ -235,6 +235,12 @@ def test_bad_probed_files(tmp_path, part) -> None:
     with pytest.raises(ProbeFileError, match=r"slot 3U half 2 wall: radius/lever 4.7625/0 mm, "
                                              "line"):
         evaluate_mismatches(parse_probed_points("\n".join(mixed), "probed.csv"))
+    flipped = lines[:]
+    cells = flipped[k].split(",")
+    cells[6] = str(-float(cells[6]))  # nx of one wall point of 3U half 2
+    flipped[k] = ",".join(cells)
+    with pytest.raises(ProbeFileError, match=r"slot 3U half 2 wall: normal \(1.0, "):
+        evaluate_mismatches(parse_probed_points("\n".join(flipped), "probed.csv"))
     header = "slot,half,point,x,y,z,nx,ny,nz,radius,lever\n"
     with pytest.raises(ProbeFileError, match=r"probed.csv:2: normal \(0.0, 0.0, 2.0\)"):
         parse_probed_points(header + "3U,1,bottom-1,0,0,0,0,0,2,0,0\n", "probed.csv")

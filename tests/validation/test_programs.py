@@ -313,7 +313,7 @@ def test_flank_probing_plan_lies_on_the_land_centre_line(machines, flank_part) -
 def test_flank_compensated_slots_pass_verify(tmp_path, machines) -> None:
     """Patterns 1-7 in one part (two tools: H1 137.9 mm, H2 212.48 mm); C compensated by the
     pipeline and verified."""
-    points = {6: (-0.1, -0.1, 0.06), 7: (0.0, 0.0, 0.23)}  # the README's, above the table
+    points = {6: (0.0, -0.16, 0.21), 7: (0.0, 0.0, 0.23)}  # the README's, above the table
     placed = [PlacedPattern(thesis_pattern(n), points.get(n, PlacedPattern.thesis(n).point),
                             PlacedPattern.thesis(n).tool_length) for n in (3, 5, 6, 7)]
     files = write_test_part(machines, placed, tmp_path)

@@ -267,9 +267,10 @@ def _register_identification(subparsers: argparse._SubParsersAction) -> None:
     source.add_argument("--mismatches", metavar="CSV",
                         help="measured mismatches: pattern,component,mismatch (µm, µrad)")
     source.add_argument("--probed", metavar="CSV",
-                        help="probed points (as mismatch-evaluate): Eq. 4-8 of the U slots "
-                             "(a flank land's step is that of the tool's side, --flank-width "
-                             "as for mismatch-program)")
+                        help="probed points (as mismatch-evaluate): Eq. 4-8 of the U slots. "
+                             "With the plan's nx..lever columns each step's ΔJ is taken where "
+                             "it was probed; without them at the pattern's point (a flank "
+                             "land's at the tool point --flank-width / 2 + 1 mm up its axis)")
     _add_flank_width(parser)
     parser.add_argument("--sigma", type=number("a finite uncertainty > 0 [µm]", above=0.0),
                         default=1.0, metavar="UM",
@@ -472,6 +473,12 @@ def run_mismatch(args: argparse.Namespace) -> int:
     return 0
 
 
+#: SlotOptions lengths [m] → the mismatch-program option that sets them [mm].
+_SLOT_LENGTH_OPTIONS = {"length": "--slot-length", "depth": "--depth", "spacing": "--spacing",
+                        "part_radius": "--part-radius", "flank_depth": "--flank-depth",
+                        "flank_width": "--flank-width", "flute_length": "--flute-length"}
+
+
 def run_mismatch_program(args: argparse.Namespace) -> int:
     """Write the test part's programs and probing plan."""
     placed = placed_patterns(args)
@@ -480,19 +487,25 @@ def run_mismatch_program(args: argparse.Namespace) -> int:
     description = load_machine_description(name, xacro_args=xacro)
     errors = load_errors(args, description)
     machines = MachineSet(name, errors, xacro)
-    options = SlotOptions(
-        length=args.slot_length / MM_PER_M, depth=args.depth / MM_PER_M,
-        spacing=args.spacing / MM_PER_M, feed=args.feed, spindle=args.spindle,
-        work_offset=args.work_offset, probe_walls=args.probe_walls,
-        part_radius=None if args.part_radius is None else args.part_radius / MM_PER_M,
-        flank_depth=args.flank_depth / MM_PER_M, flank_width=args.flank_width / MM_PER_M,
-        flute_length=args.flute_length / MM_PER_M)
-    inputs = {"the machine file": description.file,
-              "--errors": None if args.errors is None or errors_disabled(args.errors)
-              else args.errors,
-              "the machine's default_errors": description.default_errors
-              if args.errors is None else None}
-    files = write_test_part(machines, placed, args.output, options, inputs=inputs)
+    try:
+        options = SlotOptions(
+            length=args.slot_length / MM_PER_M, depth=args.depth / MM_PER_M,
+            spacing=args.spacing / MM_PER_M, feed=args.feed, spindle=args.spindle,
+            work_offset=args.work_offset, probe_walls=args.probe_walls,
+            part_radius=None if args.part_radius is None else args.part_radius / MM_PER_M,
+            flank_depth=args.flank_depth / MM_PER_M, flank_width=args.flank_width / MM_PER_M,
+            flute_length=args.flute_length / MM_PER_M)
+        inputs = {"the machine file": description.file,
+                  "--errors": None if args.errors is None or errors_disabled(args.errors)
+                  else args.errors,
+                  "the machine's default_errors": description.default_errors
+                  if args.errors is None else None}
+        files = write_test_part(machines, placed, args.output, options, inputs=inputs)
+    except InvalidOptionError as error:  # name the option as typed, in mm
+        if error.option not in _SLOT_LENGTH_OPTIONS or not isinstance(error.value, float):
+            raise
+        raise InvalidOptionError(_SLOT_LENGTH_OPTIONS[error.option],
+                                 round(error.value * MM_PER_M, 9), error.valid) from None
     summary = files.summary.as_dict()
     print(f"machtool mismatch-program: patterns {', '.join(p.pattern.name for p in placed)} "
           f"on {description.file}")
@@ -667,14 +680,15 @@ def run_identify(args: argparse.Namespace) -> int:
                                          source=args.probed)
         measured = evaluation.measured("U")
         steps = {k: v for k, v in evaluation.probed("U").items() if k in measured}
+        width = args.flank_width / MM_PER_M  # only the lever; the flutes are not checked here
+        options = SlotOptions(flank_width=width, flute_length=max(width + 0.001, 0.0254))
+        placed = [measured_placement(p, options) for p in placed]  # flank lands: the side
         if any(v.lever is not None for v in steps.values()):
             if args.separation:
                 raise InvalidOptionError("--separation", args.separation, "0 with a probed "
-                                         "file that has the plan's radius and lever: its "
-                                         "points say where each step was measured")
-            options = SlotOptions(flank_width=args.flank_width / MM_PER_M)
-            probed = probed_placements(
-                machines, [measured_placement(p, options) for p in placed], steps)
+                                         "file that has the plan's radius and lever: each "
+                                         "step's ΔJ is taken where it was probed")
+            probed = probed_placements(machines, placed, steps)
     convention = Convention(args.convention)
     walls = sorted(p for p, c in measured if c != "EZV")
     if args.probed and convention is Convention.THESIS and walls:

@@ -353,7 +353,15 @@ def _slot_mismatch(points: Sequence[ProbedPoint], pattern: Pattern, file: str
     second = [p for p in points if p.half == 2]
     normal = radius = lever = None
     for half in (1, 2):
-        mine = [p for p in points if p.half == half and p.radius is not None]
+        mine = [p for p in points if p.half == half and p.normal is not None]
+        for p in mine[1:]:
+            if np.max(np.abs(np.subtract(p.normal, mine[0].normal))) > 1e-6:
+                raise ProbeFileError(
+                    file, p.line, f"slot {first.pattern}{first.slot} half {half} "
+                    f"{first.surface}: normal {p.normal}, line {mine[0].line} has "
+                    f"{mine[0].normal}", "one normal per half and surface, as the plan "
+                    "gives it")
+        mine = [p for p in mine if p.radius is not None]
         for p in mine[1:]:
             if abs(p.radius - mine[0].radius) > 1e-9 or abs(p.lever - mine[0].lever) > 1e-9:
                 raise ProbeFileError(
