@@ -90,6 +90,21 @@ def _cut_by(folder: Path) -> tuple[list[str], dict[int, float], str]:
     return texts[:2], load_tool_table(str(folder / "tools.yaml")), texts[2]
 
 
+def _cut_and_verify(folder: Path, capsys, patterns: str, points: list[str]) -> list[list]:
+    """mismatch-program (7 mm deep, walls probed, second error set) into ``folder``, verify of
+    its C program (must pass), and the probing plan's rows."""
+    assert main(["mismatch-program", "--patterns", patterns, *points, "--depth", "7",
+                 "--probe-walls", "--errors", SECOND, "-o", str(folder)]) == 0
+    capsys.readouterr()
+    assert main(["verify", "hu40t", "--errors", SECOND, "--original",
+                 str(folder / "mismatch-C.nc"), "--compensated",
+                 str(folder / "mismatch-C.comp.nc"), "--tool-table",
+                 str(folder / "tools.yaml")]) == 0
+    capsys.readouterr()
+    with open(folder / "probing-plan.csv", encoding="utf-8") as stream:
+        return [[r[0], int(r[1]), *r[2:]] for r in list(csv.reader(stream))[1:]]
+
+
 def _point_options(numbers) -> list[str]:
     return [a for n in numbers for a in ("--point", " ".join(map(str, THESIS_POINTS_MM[n])))]
 
@@ -118,16 +133,7 @@ def test_program_evaluate_identify_round_trip(tmp_path, capsys) -> None:
     surface convention, what a probe measures) → the second set's errors, EB0Z included → an
     error file compensate accepts. The thesis convention is refused for probed side walls."""
     points = _point_options(range(1, 6))
-    assert main(["mismatch-program", "--patterns", "1-5", *points, "--depth", "7",
-                 "--probe-walls", "--errors", SECOND, "-o", str(tmp_path)]) == 0
-    capsys.readouterr()
-    assert main(["verify", "hu40t", "--errors", SECOND, "--original",
-                 str(tmp_path / "mismatch-C.nc"), "--compensated",
-                 str(tmp_path / "mismatch-C.comp.nc"), "--tool-table",
-                 str(tmp_path / "tools.yaml")]) == 0
-    capsys.readouterr()
-    with open(tmp_path / "probing-plan.csv", encoding="utf-8") as stream:
-        plan = [[r[0], int(r[1]), *r[2:]] for r in list(csv.reader(stream))[1:]]
+    plan = _cut_and_verify(tmp_path, capsys, "1-5", points)
     truth = load_error_file(SECOND)
     rows, _ = simulate_probe(MachineSet("hu40t", ErrorSet.zero()), truth, plan,
                              {str(n): PlacedPattern.thesis(n) for n in range(1, 6)},
@@ -186,16 +192,7 @@ def test_program_evaluate_identify_round_trip_with_the_flank_patterns(tmp_path, 
     below that of patterns 1-5 alone (1.98 µrad)."""
     points = _point_options(range(1, 6)) + [
         a for n in (6, 7) for a in ("--point", " ".join(map(str, FLANK_POINTS[n])))]
-    assert main(["mismatch-program", "--patterns", "1-7", *points, "--depth", "7",
-                 "--probe-walls", "--errors", SECOND, "-o", str(tmp_path)]) == 0
-    capsys.readouterr()
-    assert main(["verify", "hu40t", "--errors", SECOND, "--original",
-                 str(tmp_path / "mismatch-C.nc"), "--compensated",
-                 str(tmp_path / "mismatch-C.comp.nc"), "--tool-table",
-                 str(tmp_path / "tools.yaml")]) == 0
-    capsys.readouterr()
-    with open(tmp_path / "probing-plan.csv", encoding="utf-8") as stream:
-        plan = [[r[0], int(r[1]), *r[2:]] for r in list(csv.reader(stream))[1:]]
+    plan = _cut_and_verify(tmp_path, capsys, "1-7", points)
     placed = {str(n): PlacedPattern.thesis(n) for n in range(1, 6)}
     placed.update({str(n): PlacedPattern(thesis_pattern(n), tuple(np.array(FLANK_POINTS[n])
                                                                   / 1e3), 0.21248)

@@ -202,33 +202,31 @@ def _parse_row(row: Mapping[str, str], file: str, line: int) -> ProbedPoint:
     if point is None:
         raise ProbeFileError(file, line, f"point {label!r}",
                              "bottom-N, wall-N or flank-N, e.g. bottom-1")
-    position = []
-    for column in "xyz":
-        text = _cell(row, column, file, line)
-        try:
-            value = float(text)
-        except ValueError:
-            value = math.nan
-        if not math.isfinite(value):
-            raise ProbeFileError(file, line, f"{column} {text!r} is not a finite number",
-                                 "coordinates in mm")
-        position.append(value / MM_PER_M)
+    position = [_number_cell(row, column, file, line, "coordinates in mm") / MM_PER_M
+                for column in "xyz"]
     normal, radius, lever = _tool_columns(row, file, line)
     return ProbedPoint(slot["pattern"], slot["slot"], int(half_text), point["surface"], label,
                        (position[0], position[1], position[2]), line, normal, radius, lever)
 
 
-def _number_cell(row: Mapping[str, str], column: str, file: str, line: int) -> float:
-    text = _cell(row, column, file, line, f"the plan's {column} in every row (the header has "
-                 "the column)")
+def _number_cell(row: Mapping[str, str], column: str, file: str, line: int, valid: str,
+                 empty: str = "a value in every required column") -> float:
+    """A finite number in a cell (``valid``: what it should be; ``empty``: the same for an
+    empty cell)."""
+    text = _cell(row, column, file, line, empty)
     try:
         value = float(text)
     except ValueError:
         value = math.nan
     if not math.isfinite(value):
-        raise ProbeFileError(file, line, f"{column} {text!r} is not a finite number",
-                             "the plan's value (mm for radius and lever)")
+        raise ProbeFileError(file, line, f"{column} {text!r} is not a finite number", valid)
     return value
+
+
+def _plan_cell(row: Mapping[str, str], column: str, file: str, line: int) -> float:
+    """A number of the plan's optional columns (the header has the column)."""
+    return _number_cell(row, column, file, line, "the plan's value (mm for radius and lever)",
+                        f"the plan's {column} in every row (the header has the column)")
 
 
 def _tool_columns(row: Mapping[str, str], file: str, line: int
@@ -237,13 +235,13 @@ def _tool_columns(row: Mapping[str, str], file: str, line: int
     group is read when the header has it (:func:`parse_probed_points` checks the groups)."""
     normal = radius = lever = None
     if "nx" in row:
-        n = tuple(_number_cell(row, c, file, line) for c in ("nx", "ny", "nz"))
+        n = tuple(_plan_cell(row, c, file, line) for c in ("nx", "ny", "nz"))
         if abs(math.hypot(*n) - 1.0) > 1e-6:
             raise ProbeFileError(file, line, f"normal {n}", "a unit normal, as the probing "
                                  "plan gives it")
         normal = (n[0], n[1], n[2])
     if "radius" in row:
-        radius, lever = (_number_cell(row, c, file, line) / MM_PER_M
+        radius, lever = (_plan_cell(row, c, file, line) / MM_PER_M
                          for c in ("radius", "lever"))
         if not (0.0 <= radius <= MAX_TOOL_POINT and 0.0 <= lever <= MAX_TOOL_POINT):
             raise ProbeFileError(file, line, f"radius {radius * MM_PER_M:g}, lever "
