@@ -11,8 +11,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from cli_run import run as _run
 
-from machtool.cli.main import main
 from machtool.compensation import OptimisedCompensation, Relevance, assess
 from machtool.errors.io import load_error_file
 from machtool.machine import Machine
@@ -23,15 +23,6 @@ SLOT = MACHINES / "hu40t" / "slot.nc"
 CURVED = MACHINES / "hu40t" / "curved-slot.nc"
 CONE = MACHINES / "hu40t" / "cone-frustum.nc"
 FIG_5_3 = "X100 Y200 Z300 C30"
-
-
-def _run(capsys, argv: list[str]) -> tuple[int, str, str]:
-    try:
-        code = main(argv)
-    except SystemExit as exit_:  # argparse
-        code = int(exit_.code)
-    out, err = capsys.readouterr()
-    return code, out, err
 
 
 def test_regular_stays_byte_identical_and_process_only_changes_the_judgement(

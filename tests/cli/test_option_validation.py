@@ -14,8 +14,8 @@ import shutil
 from pathlib import Path
 
 import pytest
+from cli_run import run as _run
 
-from machtool.cli.main import main
 from machtool.ephemeral import EphemeralOptions, MachineSet, compensate_program
 from machtool.errors.errorset import ErrorSet
 from machtool.exceptions import CompensationError, InvalidOptionError
@@ -24,15 +24,6 @@ REPO = Path(__file__).resolve().parents[2]
 MACHINES = REPO / "machines"
 SLOT = MACHINES / "hu40t" / "slot.nc"
 FIRST = MACHINES / "hu40t" / "errors-first.yaml"
-
-
-def _run(capsys, argv: list[str]) -> tuple[int, str, str]:
-    try:
-        code = main(argv)
-    except SystemExit as exit_:  # argparse
-        code = int(exit_.code)
-    out, err = capsys.readouterr()
-    return code, out, err
 
 
 # --- item 6: numeric options ----------------------------------------------------------------

@@ -260,29 +260,14 @@ def test_flank_rapids_end_clear_of_the_land(machines, flank_part) -> None:
     least the clearance above the stock (flank_depth out of the surface) along n̂."""
     options = SlotOptions()
     names = {str(n): PlacedPattern.thesis(n) for n in FLANK}
-    state = {"X": 0.0, "Y": 0.0, "Z": 0.0, "B": 0.0, "C": 0.0}
-    comment, blocks = "", []
-    for line in (flank_part.reference_and_uncompensated + flank_part.compensated_source
-                 ).splitlines():
-        if line.startswith("(PATTERN"):
-            comment = line
-        if not line.startswith("G0"):
-            continue
-        words = line.split()[1:]
-        for word in words:
-            state[word[0]] = float(word[1:])
-        if [w[0] for w in words] != ["Z"]:
-            blocks.append((comment, np.array([state["X"] / 1e3, state["Y"] / 1e3,
-                                              state["Z"] / 1e3, np.radians(state["B"]),
-                                              np.radians(state["C"])])))
+    blocks = _g0_blocks(machines, flank_part.reference_and_uncompensated
+                        + flank_part.compensated_source, tool=212.48)
     assert len(blocks) == 2 * 3 * 2 * 3  # patterns × slots × halves × (index, over, approach)
-    R, p = machines.get(212.48).tool_in_workpiece(np.array([q for _, q in blocks]),
-                                                  actual=False)
-    for (comment, _), tip, Rk in zip(blocks, p, R, strict=True):
+    for comment, _, tip, axis in blocks:
         placed = names[comment.split()[1]]
         normal, j, _, _ = _flank_geometry(machines, placed)
         centre = _flank_centres(placed, j, options)[comment.split()[3]]
-        beyond = (tip - centre) @ Rk[:, 2] >= options.flank_width / 2 + options.clearance
+        beyond = (tip - centre) @ axis >= options.flank_width / 2 + options.clearance
         above = (tip - centre) @ normal >= options.flank_depth + options.clearance - 1e-6
         assert beyond or above, comment
 
@@ -347,9 +332,9 @@ def test_flank_options_are_checked(machines) -> None:
     assert measured_placement(PlacedPattern.thesis(7)).lever == pytest.approx(0.006)
 
 
-def _g0_blocks(machines: MachineSet, text: str):
+def _g0_blocks(machines: MachineSet, text: str, tool: float = 137.9):
     """(slot comment, axis values [m, rad], tool tip [m] and tool axis in W) of every G0 that is
-    not the lift to the safe height."""
+    not the lift to the safe height (the state follows the G1 moves too), tool ``tool`` [mm]."""
     state = {"X": 0.0, "Y": 0.0, "Z": 0.0, "B": 0.0, "C": 0.0}
     comment, out = "", []
     for line in text.splitlines():
@@ -364,7 +349,7 @@ def _g0_blocks(machines: MachineSet, text: str):
             out.append((comment, np.array([state["X"] / 1e3, state["Y"] / 1e3,
                                            state["Z"] / 1e3, np.radians(state["B"]),
                                            np.radians(state["C"])])))
-    R, p = machines.get(137.9).tool_in_workpiece(np.array([q for _, q in out]), actual=False)
+    R, p = machines.get(tool).tool_in_workpiece(np.array([q for _, q in out]), actual=False)
     return [(c, q, pk, Rk[:, 2]) for (c, q), pk, Rk in zip(out, p, R, strict=True)]
 
 
